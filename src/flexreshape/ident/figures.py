@@ -16,6 +16,7 @@ import numpy as np  # noqa: E402
 
 from .excitation import Phase  # noqa: E402
 from .io import Recording  # noqa: E402
+from .local_polynomial import pooled_estimate  # noqa: E402
 from .modal import frequency_response  # noqa: E402
 from .spectral import Spectrum, amplitude_spectral_density, cumulative_rms  # noqa: E402
 
@@ -126,17 +127,21 @@ def plot_noise_spectrum(noise_spectra, path, *, weight=None, band_hz=(7.0, 160.0
     return _save(fig, path)
 
 
-def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: str = "rad/V") -> Path:
+def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: str = "rad/V",
+                 lpm=None) -> Path:
     """Fig. 3: FRF gains of every experiment, the fitted G_yu, and the minimum coherence, per channel.
 
     Parameters
     ----------
     frfs_per_channel : sequence of sequence of FrequencyResponseEstimate
+        Welch H1 estimates per channel and experiment (the paper's figure).
     model : control.StateSpace
         G_yu (1 x n_u).
     path : str or Path
     band_hz : (float, float)
         Frequency range shown (Hz).
+    lpm : sequence of LocalPolynomialEstimate, optional
+        One pooled LPM estimate per channel (the data G_yu was fitted to), drawn over the H1 curves.
 
     Returns
     -------
@@ -151,6 +156,9 @@ def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: s
         ax, axc = axes[0, j], axes[1, j]
         for k, e in enumerate(est):
             ax.loglog(f[sel], np.abs(e.frf[sel]), lw=0.5, alpha=0.7, label=f"FRF experiment {k + 1}")
+        if lpm is not None:
+            fl = lpm[j].f_hz
+            ax.loglog(fl, np.abs(lpm[j].frf), lw=0.5, color="0.4", label="LPM, pooled (fitted)")
         fm = np.geomspace(max(band_hz[0], f[sel][0]), band_hz[1], 3000)
         ax.loglog(fm, np.abs(frequency_response(model, 2 * np.pi * fm)[:, 0, j]), "k", lw=1.2, label="model G_yu")
         ax.set_ylabel(f"gain [{unit}]")
@@ -235,10 +243,13 @@ def write_figures(identification, recordings, model, out_dir, *, n_samples: int 
     """
     out = Path(out_dir)
     n_u = len(identification.spectra[0].frf)
+    lpm = None
+    if getattr(identification, "estimator", "welch") == "lpm":
+        lpm = [pooled_estimate(identification.frfs(j)) for j in range(n_u)]
     paths = {
         "fig2a": plot_experiment(recordings[0], identification.spectra[0].phases, out / "fig2a_experiment.png"),
-        "fig3": plot_frf_fit([identification.frfs(j) for j in range(n_u)], identification.plant.system,
-                             out / "fig3_frf_fit.png"),
+        "fig3": plot_frf_fit([identification.welch_frfs(j) for j in range(n_u)], identification.plant.system,
+                             out / "fig3_frf_fit.png", lpm=lpm),
         "fig4b": plot_uncertainty_effects(model, out / "fig4b_uncertainty.png", channel=min(1, n_u - 1),
                                           n_samples=n_samples, rng=rng),
     }

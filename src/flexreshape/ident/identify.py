@@ -17,6 +17,12 @@ import numpy as np
 from .bound_fit import MagnitudeBound, fit_magnitude_bound
 from .excitation import Phase
 from .io import Recording
+from .local_polynomial import (
+    LocalPolynomialEstimate,
+    frf_local_polynomial,
+    frf_std,
+    pooled_estimate,
+)
 from .modal import ModalForm, aggregate_channels, balanced_reduction, frequency_response, modal_form
 from .spectral import (
     DEFAULT_NPERSEG,
@@ -24,7 +30,6 @@ from .spectral import (
     Spectrum,
     amplitude_spectral_density,
     frf_h1,
-    pooled_frf,
     psd,
 )
 from .vector_fit import VectorFit, nrmse, vector_fit
@@ -120,13 +125,17 @@ class ExperimentSpectra:
     noise : Spectrum or None
         Two-sided PSD of the output during the noise-only phase (None if the experiment has none).
     frf : tuple of FrequencyResponseEstimate
-        One per input, in input order (from that input's actuator phase).
+        Welch H1 estimates, one per input, in input order (from that input's actuator phase).
     phases : tuple of Phase
+    lpm : tuple of LocalPolynomialEstimate
+        Leakage-free LPM estimates on the DFT of each whole actuator phase, one per input (empty if
+        not requested).
     """
 
     noise: Spectrum | None
     frf: tuple[FrequencyResponseEstimate, ...]
     phases: tuple[Phase, ...]
+    lpm: tuple[LocalPolynomialEstimate, ...] = ()
 
 
 def _pow2_at_most(n: int) -> int:
@@ -134,9 +143,10 @@ def _pow2_at_most(n: int) -> int:
 
 
 def estimate_experiment(
-    recording: Recording, *, nperseg: int | None = None, output: int = 0, phases=None
+    recording: Recording, *, nperseg: int | None = None, output: int = 0, phases=None,
+    lpm_band_hz=None, lpm_degree: int = 2, lpm_stride: int = 4, lpm_length: int | None = None,
 ) -> ExperimentSpectra:
-    """Noise PSD and per-input H1 FRFs of one identification experiment (paper items 1-3, eqs. 1-2).
+    """Noise PSD, per-input H1 FRFs and LPM FRFs of one identification experiment (paper items 1-3, eqs. 1-2).
 
     Parameters
     ----------
@@ -150,6 +160,15 @@ def estimate_experiment(
         Output column used.
     phases : sequence of Phase, optional
         Phase layout; default found by :func:`split_phases`.
+    lpm_band_hz : (float, float), optional
+        Band of the Local Polynomial Method estimates on the DFT of each whole actuator phase
+        (:func:`~flexreshape.ident.local_polynomial.frf_local_polynomial`); None skips them.
+    lpm_degree, lpm_stride : int
+        Local polynomial degree and bin stride of the LPM estimates.
+    lpm_length : int, optional
+        Samples of each actuator phase used by the LPM (its first ``lpm_length``; default the
+        shortest actuator phase of the recording): records of one length share the DFT grid, so
+        that experiments can be pooled.
 
     Returns
     -------
@@ -181,12 +200,26 @@ def estimate_experiment(
         frf_h1(recording.u[act[j].start : act[j].stop, j], y[act[j].start : act[j].stop], fs, nperseg=nperseg)
         for j in range(recording.u.shape[1])
     )
+    lpm = ()
+    if lpm_band_hz is not None:
+        n_lpm = min(ph.stop - ph.start for ph in act.values()) if lpm_length is None else int(lpm_length)
+        if not 8 <= n_lpm <= min(ph.stop - ph.start for ph in act.values()):
+            raise ValueError(
+                f"estimate_experiment: lpm_length must be in 8..{min(ph.stop - ph.start for ph in act.values())} "
+                f"(the shortest actuator phase), got {lpm_length!r}"
+            )
+        lpm = tuple(
+            frf_local_polynomial(recording.u[act[j].start : act[j].start + n_lpm, j],
+                                 y[act[j].start : act[j].start + n_lpm], fs,
+                                 band_hz=lpm_band_hz, degree=lpm_degree, stride=lpm_stride)
+            for j in range(recording.u.shape[1])
+        )
     noise = None
     for ph in phases:
         if ph.kind == "noise" and ph.stop - ph.start >= 8:
             noise = psd(y[ph.start : ph.stop], fs, nperseg=min(nperseg, ph.stop - ph.start))
             break
-    return ExperimentSpectra(noise, frfs, phases)
+    return ExperimentSpectra(noise, frfs, phases, lpm)
 
 
 def noise_weight(
@@ -312,7 +345,7 @@ def fit_plant(
     band_hz=(5.0, 160.0),
     n_poles=20,
     order="auto",
-    weighting="coherence",
+    weighting="auto",
     order_tolerance: float = 0.25,
     target_nrmse: float = 98.0,
     strictly_proper: bool = False,
@@ -321,22 +354,28 @@ def fit_plant(
 
     Parameters
     ----------
-    frfs_per_channel : sequence of sequence of FrequencyResponseEstimate
-        For each input channel, the FRF estimates of all experiments.
+    frfs_per_channel : sequence of sequence of LocalPolynomialEstimate or FrequencyResponseEstimate
+        For each input channel, the FRF estimates of all experiments (LPM or Welch H1; pooled by
+        :func:`~flexreshape.ident.local_polynomial.pooled_estimate`).
     band_hz : (float, float)
         Fit band (Hz).
     n_poles : int or sequence of int
-        Poles of each channel's vector fit (default 20: the twin's leakage-shaped first peak takes extra poles).
+        Poles of each channel's vector fit (default 20).
     order : int, "auto" or None
         Order after balanced reduction. The paper's plant needed 14; "auto" takes the smallest
         balanced truncation whose NRMSE on the pooled FRFs is, for every channel, within
         ``order_tolerance`` points of the unreduced aggregate's and not below ``target_nrmse``
         where the unreduced aggregate reaches it; None keeps the aggregated order. (On the twin the
         paper's 14 states fall short: its 45, 107 and 152 Hz modes, seen in u2 -> y, need 18-20.)
-    weighting : {"coherence", "relative", "none"}
-        LS weights: :func:`coherence_weight` of each point (absolute error, as the NRMSE), the same
-        divided by |G| (relative error: small modes are fitted as carefully as the largest peak), or
-        uniform.
+    weighting : {"auto", "inverse_std", "coherence", "relative", "none"}
+        LS weights: 1 / sigma, sigma the standard deviation of the pooled estimate at each point
+        (:func:`~flexreshape.ident.local_polynomial.frf_std`; the maximum-likelihood weighting of
+        Pintelon & Schoukens, 2012, ch. 9); :func:`coherence_weight` of each point (absolute error,
+        as the NRMSE); the same divided by |G| (relative error: small modes are fitted as carefully
+        as the largest peak); or uniform. "auto": "inverse_std" for LPM estimates (their variance is
+        estimated per bin), "coherence" for Welch estimates. (With coherence weights the spare poles
+        of an LPM fit go to the noise at the largest peak, where the absolute error is largest: a
+        second pair at the first mode.)
     order_tolerance : float
         NRMSE points the "auto" reduction may lose against the unreduced aggregate.
     target_nrmse : float
@@ -359,8 +398,11 @@ def fit_plant(
     ----------
     Paper §2.2.1 item 4 and eq. (3); ref. [28] (vector fitting).
     """
-    if weighting not in ("coherence", "relative", "none"):
-        raise ValueError(f"fit_plant: weighting must be 'coherence', 'relative' or 'none', got {weighting!r}")
+    if weighting not in ("auto", "coherence", "relative", "inverse_std", "none"):
+        raise ValueError(
+            "fit_plant: weighting must be 'auto', 'inverse_std', 'coherence', 'relative' or 'none', "
+            f"got {weighting!r}"
+        )
     n_ch = len(frfs_per_channel)
     poles = [int(n_poles)] * n_ch if np.ndim(n_poles) == 0 else [int(p) for p in n_poles]
     if len(poles) != n_ch:
@@ -369,12 +411,20 @@ def fit_plant(
     for est, npol in zip(frfs_per_channel, poles, strict=True):
         # One pooled H1 estimate per channel is fitted (the experiments share the frequency grid);
         # the reported NRMSE is against every experiment's own FRF.
-        pool = pooled_frf(est)
+        pool = pooled_estimate(est)
         sel = (pool.f_hz >= band_hz[0]) & (pool.f_hz <= band_hz[1])
+        mode = weighting
+        if mode == "auto":
+            mode = "inverse_std" if isinstance(pool, LocalPolynomialEstimate) else "coherence"
         wt = None
-        if weighting != "none":
+        if mode in ("coherence", "relative"):
             wt = coherence_weight(pool.coherence[sel])
-        if weighting == "relative":
+        if mode == "inverse_std":
+            # Maximum-likelihood weighting: each point's residual in units of its own standard
+            # deviation (LPM: from the local residuals; H1: from the coherence).
+            sd = frf_std(pool)[sel]
+            wt = 1.0 / np.maximum(sd, 1e-6 * np.median(sd))
+        if mode == "relative":
             # Relative error: every mode counts, not only the largest peak (its NRMSE share
             # is still measured in absolute terms).
             wt = wt / np.maximum(np.abs(pool.frf[sel]), 1e-300)
@@ -430,6 +480,8 @@ class Identification:
         Band and largest noise ASD that W_n bounds.
     plant : PlantFit
         Nominal G_yu (eq. 3).
+    estimator : {"lpm", "welch"}
+        Which FRF estimates ``plant`` was fitted to (and :meth:`frfs` returns).
     """
 
     spectra: tuple[ExperimentSpectra, ...]
@@ -437,9 +489,17 @@ class Identification:
     noise_f_hz: np.ndarray
     noise_asd: np.ndarray
     plant: PlantFit
+    estimator: str = "welch"
 
-    def frfs(self, channel: int) -> tuple[FrequencyResponseEstimate, ...]:
-        """FRF estimates of ``channel`` from all experiments."""
+    def frfs(self, channel: int) -> tuple[LocalPolynomialEstimate | FrequencyResponseEstimate, ...]:
+        """FRF estimates of ``channel`` from all experiments that the plant was fitted to (the LPM
+        estimates by default; pass them to :func:`~flexreshape.ident.uncertainty.additive_weights`)."""
+        if self.estimator == "lpm":
+            return tuple(s.lpm[channel] for s in self.spectra)
+        return self.welch_frfs(channel)
+
+    def welch_frfs(self, channel: int) -> tuple[FrequencyResponseEstimate, ...]:
+        """Welch H1 estimates of ``channel`` from all experiments (and their coherence; Fig. 3)."""
         return tuple(s.frf[channel] for s in self.spectra)
 
 
@@ -453,9 +513,12 @@ def identify(
     order="auto",
     noise_order: int = 6,
     output: int = 0,
-    weighting: str = "coherence",
+    weighting: str = "auto",
     strictly_proper: bool = False,
     target_nrmse: float = 98.0,
+    estimator: str = "lpm",
+    lpm_degree: int = 2,
+    lpm_stride: int = 4,
 ) -> Identification:
     """Run the identification of paper §2.2.1 (items 1-4) on a set of experiments.
 
@@ -481,6 +544,17 @@ def identify(
         Fit G_yu with D = 0 (see :func:`fit_plant`).
     target_nrmse : float
         NRMSE per channel (%) that ``order="auto"`` keeps (see :func:`fit_plant`).
+    estimator : {"lpm", "welch"}
+        FRF estimate the plant is fitted to. "lpm" (default): the Local Polynomial Method on the
+        DFT of each whole actuator phase (leakage-free; resolves modes narrower than the Welch
+        window, such as the twin's 0.05 %-damped first bending mode, which H1 with the paper's
+        2^19 Hann window underestimates by 12-18 %). "welch": the paper's H1 estimates. The Welch
+        estimates and coherence are computed either way (Fig. 3, :meth:`Identification.welch_frfs`).
+    lpm_degree : int
+        Local polynomial degree R of the LPM (window 2R + 3 bins).
+    lpm_stride : int
+        LPM estimates at every ``lpm_stride``-th DFT bin (default 4: the Welch grid's density on
+        records four times the window; the fit costs what it cost on the Welch grid).
 
     Returns
     -------
@@ -489,11 +563,12 @@ def identify(
     Raises
     ------
     ValueError, TypeError
-        On empty input, non-Recording items, differing sampling rates or input counts.
+        On empty input, non-Recording items, differing sampling rates or input counts, or an
+        unknown estimator.
 
     References
     ----------
-    Paper §2.2.1, eqs. (1)-(3), Figs. 2-3.
+    Paper §2.2.1, eqs. (1)-(3), Figs. 2-3; R. Pintelon et al., MSSP 24 (2010) 573-595 (LPM).
     """
     recs = list(recordings) if not isinstance(recordings, Recording) else [recordings]
     if not recs:
@@ -505,15 +580,23 @@ def identify(
         raise ValueError(f"identify: recordings have different sampling rates {[r.fs_hz for r in recs]}")
     if len({r.u.shape[1] for r in recs}) != 1:
         raise ValueError("identify: recordings have different numbers of inputs")
-    spectra = tuple(estimate_experiment(r, nperseg=nperseg, output=output) for r in recs)
+    if estimator not in ("lpm", "welch"):
+        raise ValueError(f"identify: estimator must be 'lpm' or 'welch', got {estimator!r}")
+    lpm_kw = {}
+    if estimator == "lpm":
+        # One record length for every experiment and input: the LPM estimates share a DFT grid.
+        n_lpm = min(ph.stop - ph.start for r in recs for ph in split_phases(r.u) if ph.kind == "actuator")
+        lpm_kw = dict(lpm_band_hz=fit_band_hz, lpm_degree=lpm_degree, lpm_stride=lpm_stride, lpm_length=n_lpm)
+    spectra = tuple(estimate_experiment(r, nperseg=nperseg, output=output, **lpm_kw) for r in recs)
     noises = [s.noise for s in spectra if s.noise is not None]
     if noises:
         wn, fn, an = noise_weight(noises, noise_band_hz, order=noise_order)
     else:
         wn, fn, an = None, np.zeros(0), np.zeros(0)
     n_u = recs[0].u.shape[1]
+    fitted = [[s.lpm[j] if estimator == "lpm" else s.frf[j] for s in spectra] for j in range(n_u)]
     plant = fit_plant(
-        [[s.frf[j] for s in spectra] for j in range(n_u)], band_hz=fit_band_hz, n_poles=n_poles, order=order,
+        fitted, band_hz=fit_band_hz, n_poles=n_poles, order=order,
         weighting=weighting, strictly_proper=strictly_proper, target_nrmse=target_nrmse,
     )
-    return Identification(spectra, wn, fn, an, plant)
+    return Identification(spectra, wn, fn, an, plant, estimator)

@@ -23,8 +23,8 @@ import numpy as np
 
 from ..uncertain import UComplex, UncertainSystem, UReal, hstack, uss, vstack
 from .bound_fit import MagnitudeBound, fit_magnitude_bound, makeweight
+from .local_polynomial import frf_std, pooled_estimate
 from .modal import ModalForm, frequency_response
-from .spectral import frf_random_error, pooled_frf
 
 __all__ = [
     "modal_uncertainty",
@@ -144,15 +144,17 @@ def additive_weights(
 
     For channel j the curve to bound is, at each frequency of ``band_hz``, the larger of the scatter
     of the experiments around the model, max_e |G_e - G_yu|, and |G_pool - G_yu| + n_sigma eps |G_pool|
-    for the pooled estimate, where eps is the normalised random error of H1 (Bendat-Piersol) from
-    the pooled coherence: large near anti-resonances and the 50 Hz line where the coherence drops
-    (:func:`discrepancy_curve`). The weight is a stable minimum-phase filter above that
+    for the pooled estimate, where eps |G_pool| is the standard deviation of the pooled estimate:
+    for the LPM estimates (the default of :func:`~flexreshape.ident.identify.identify`) from the
+    local residuals, for Welch H1 estimates Bendat-Piersol's random error from the pooled coherence;
+    large near anti-resonances and the 50 Hz line (:func:`discrepancy_curve`). The weight is a stable minimum-phase filter above that
     curve at every frequency point (:func:`fit_magnitude_bound`, coverage 1).
 
     Parameters
     ----------
-    frfs_per_channel : sequence of sequence of FrequencyResponseEstimate
-        For each input channel, the FRF estimates of all experiments.
+    frfs_per_channel : sequence of sequence of LocalPolynomialEstimate or FrequencyResponseEstimate
+        For each input channel, the FRF estimates of all experiments (``Identification.frfs``: the
+        leakage-free LPM estimates the plant was fitted to).
     model : control.StateSpace
         Nominal G_yu (1 x n_u).
     band_hz : (float, float)
@@ -207,9 +209,10 @@ def discrepancy_curve(estimates, model, channel: int, *, band_hz=(5.0, 160.0), n
                       coherence_floor: float = 1e-3):
     """The curve that the additive weight of ``channel`` must cover (see :func:`additive_weights`).
 
-    max( max_e |G_e - G_yu|,  |G_pool - G_yu| + n_sigma eps_pool |G_pool| ): the scatter of the
+    max( max_e |G_e - G_yu|,  |G_pool - G_yu| + n_sigma sigma_pool ): the scatter of the
     experiments around the model, and the distance of the pooled estimate (the one fitted) plus its
-    random error, from the coherence of the pooled spectra (n_d = all averages).
+    standard deviation (:func:`~flexreshape.ident.local_polynomial.frf_std`: LPM residuals, or the
+    coherence of the pooled Welch spectra with n_d = all averages).
 
     Returns
     -------
@@ -219,9 +222,8 @@ def discrepancy_curve(estimates, model, channel: int, *, band_hz=(5.0, 160.0), n
     sel = (f >= band_hz[0]) & (f <= band_hz[1])
     w = 2 * np.pi * f[sel]
     g = frequency_response(model, w)[:, 0, channel]
-    pool = pooled_frf(estimates)
-    eps = frf_random_error(np.maximum(pool.coherence[sel], coherence_floor), pool.n_averages)
-    curve = np.abs(pool.frf[sel] - g) + n_sigma * np.abs(pool.frf[sel]) * eps
+    pool = pooled_estimate(estimates)
+    curve = np.abs(pool.frf[sel] - g) + n_sigma * frf_std(pool, coherence_floor=coherence_floor)[sel]
     for e in estimates:
         curve = np.maximum(curve, np.abs(e.frf[sel] - g))
     return np.maximum(curve, 1e-12 * np.max(curve)), w
