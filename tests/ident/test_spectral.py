@@ -95,3 +95,19 @@ def test_spectral_functions_reject_bad_input():
         frf_h1(np.zeros(1000), np.ones(1000), FS, nperseg=64)
     with pytest.raises(TypeError, match="psd: x must be a real numeric array"):
         psd(np.array(["a"] * 100), FS, nperseg=8)
+
+
+@pytest.mark.parametrize("detrend", ["constant", False])
+def test_h1_spectra_equal_scipy_welch_and_csd(known_system, detrend):
+    # frf_h1 computes the three spectra in one pass over the segments; reference: scipy.signal's
+    # welch and csd (one-sided, so halved except at DC and Nyquist).
+    _, u, y = known_system
+    y = y + 0.3  # a mean, so that the detrend setting matters
+    nps = 2**12
+    est = frf_h1(u, y, FS, nperseg=nps, detrend=detrend)
+    kw = dict(fs=FS, window="hann", nperseg=nps, noverlap=nps // 2, detrend=detrend)
+    ref = [signal.welch(u, **kw)[1], signal.welch(y, **kw)[1], signal.csd(u, y, **kw)[1]]
+    for got, one in zip((est.phi_uu, est.phi_yy, est.phi_yu), ref, strict=True):
+        two = one / 2
+        two[[0, -1]] = one[[0, -1]]
+        assert np.allclose(got, two, rtol=1e-10, atol=1e-12 * np.max(np.abs(two)))

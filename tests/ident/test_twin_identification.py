@@ -2,7 +2,7 @@
 
 One run of the twin (module fixture): three experiments of 2^19 noise-only + 2 x 2^21 excitation
 samples at the pipeline's 0.05 V rms (the coil limit is 0.1 V rms, paper §3.1), identified with the
-pipeline's settings except the order, which is left to ``identify``'s default selection. The truth
+pipeline's settings (LPM estimates, automatic order; the paper's order 14 from the same estimates). The truth
 is the twin's own sampled plant (``EsaTestbed.default(seed).plant``, built from ``.truth``), never
 the fit.
 """
@@ -18,6 +18,8 @@ from flexreshape.ident import (
     multiplicative_weights,
     paper_schedule,
 )
+from flexreshape.ident.identify import fit_plant
+from flexreshape.ident.local_polynomial import pooled_estimate
 from flexreshape.ident.modal import frequency_response
 from flexreshape.ident.uncertainty import discrepancy_curve
 
@@ -115,19 +117,81 @@ def test_twin_noise_weight_bounds_99_percent_of_the_noise_asd(twin_run):
     assert np.mean(mag >= idn.noise_asd) >= 0.99
 
 
-def test_twin_additive_weights_have_no_peak_hidden_between_the_frequency_points(twin_recordings):
-    # The weight must bound the discrepancy at every frequency, not only on the Welch grid; a
+@pytest.fixture(scope="module")
+def twin_order14(twin_run):
+    # The paper's order 14 from the same estimates (the quick pipeline's order).
+    tb, idn, _ = twin_run
+    plant = fit_plant([idn.frfs(j) for j in range(2)], order=14, strictly_proper=True)
+    return tb, idn, plant, additive_weights([idn.frfs(j) for j in range(2)], plant.system)
+
+
+def _pairs_near(system, f_hz, rel=5e-3):
+    lam = np.linalg.eigvals(np.asarray(system.A))
+    lam = lam[lam.imag > 0]
+    return lam[np.abs(np.abs(lam) / (2 * np.pi) / f_hz - 1) < rel]
+
+
+@pytest.mark.slow
+def test_twin_lpm_estimate_is_unbiased_at_the_first_mode_where_welch_is_not(twin_run):
+    # Reference: the twin's own sampled plant. Welch's 2^19 Hann window is wider in frequency than
+    # the 0.048 %-damped first bending mode; the LPM on the whole 2^21-sample phase is not.
+    tb, idn, _ = twin_run
+    f1 = _truth_modes_hz(tb, 11.0)[0]
+    for j in range(2):
+        lpm = pooled_estimate(idn.frfs(j))
+        welch = pooled_estimate(idn.welch_frfs(j))
+        near = np.abs(lpm.f_hz - f1) < 0.005
+        lpm_err = np.max(np.abs(lpm.frf[near] / _truth_frf(tb, lpm.f_hz[near])[:, j] - 1))
+        k = int(np.argmin(np.abs(welch.f_hz - f1)))
+        welch_err = abs(welch.frf[k] / _truth_frf(tb, welch.f_hz[k : k + 1])[0, j] - 1)
+        assert welch_err > 0.08
+        assert lpm_err < 0.02
+
+
+@pytest.mark.slow
+def test_twin_first_bending_mode_is_one_pole_pair_close_to_the_truth(twin_run, twin_order14):
+    tb, idn, _ = twin_run
+    _, _, plant14, _ = twin_order14
+    lam = np.linalg.eigvals(tb.plant.real_form()[0])
+    s = np.log(lam[lam.imag > 0]) * tb.fs
+    s1 = s[np.argmin(np.abs(np.abs(s) / (2 * np.pi) - 10.16))]
+    f1, z1 = abs(s1) / (2 * np.pi), -s1.real / abs(s1)
+    for system in (idn.plant.system, plant14.system):
+        pairs = _pairs_near(system, f1)
+        assert pairs.size == 1  # one pair within 0.5 %, not a cluster fitting the window's bias
+        assert abs(abs(pairs[0]) / (2 * np.pi) / f1 - 1) < 1e-5
+        assert abs(-pairs[0].real / abs(pairs[0]) / z1 - 1) < 0.02
+
+
+@pytest.mark.slow
+def test_twin_order_14_reaches_98_percent_nrmse_on_the_pooled_lpm_frfs(twin_order14):
+    _, _, plant14, _ = twin_order14
+    assert np.all(plant14.nrmse_pooled >= 98.0)
+
+
+@pytest.mark.slow
+def test_twin_additive_weight_has_no_window_bias_peak_at_the_first_mode(twin_order14):
+    # With the Welch estimate the weight was 26 % / 39 % of |G| at 10.16 Hz (4-6 % nearby): the
+    # window bias. Reference: |G_yu| itself at the truth's first mode.
+    tb, _, plant14, weights = twin_order14
+    f1 = _truth_modes_hz(tb, 11.0)[0]
+    w = np.array([2 * np.pi * f1])
+    for j, b in enumerate(weights):
+        ratio = np.abs(b.system(1j * w[0])) / np.abs(frequency_response(plant14.system, w)[0, 0, j])
+        assert ratio < 0.1
+
+
+def test_twin_additive_weights_have_no_peak_hidden_between_the_frequency_points(twin_order14):
+    # The weight must bound the discrepancy at every frequency, not only on the estimate's grid; a
     # section narrower than the grid spacing would put its peak between the points (a 1.7e-6
     # damped pole at 10.16 Hz did, and made the mu analysis of the design report ~40). Reference:
     # the Hamiltonian H-infinity norm of the weight against its maximum on the estimate's grid.
     from flexreshape.analysis import hinf_norm
 
-    _, recs = twin_recordings
-    # the pipeline's G_exp order (14): its fit leaves the largest spike at the first mode
-    idn = identify(recs, order=14, strictly_proper=True)
+    # the paper's G_exp order (14)
+    _, idn, _, weights = twin_order14
     f = idn.frfs(0)[0].f_hz
     w = 2 * np.pi * f[(f >= 5.0) & (f <= 160.0)]
-    weights = additive_weights([idn.frfs(j) for j in range(2)], idn.plant.system)
     for W in (b.system for b in weights):
         on_grid = np.max(np.abs(W(1j * w)))
         peak, _ = hinf_norm(W)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 from .bound_fit import MagnitudeBound, fit_magnitude_bound
 from .excitation import Phase
@@ -144,7 +145,7 @@ def _pow2_at_most(n: int) -> int:
 
 def estimate_experiment(
     recording: Recording, *, nperseg: int | None = None, output: int = 0, phases=None,
-    lpm_band_hz=None, lpm_degree: int = 2, lpm_stride: int = 4, lpm_length: int | None = None,
+    lpm_band_hz=None, lpm_degree: int = 4, lpm_stride: int = 4, lpm_length: int | None = None,
 ) -> ExperimentSpectra:
     """Noise PSD, per-input H1 FRFs and LPM FRFs of one identification experiment (paper items 1-3, eqs. 1-2).
 
@@ -422,7 +423,14 @@ def fit_plant(
         if mode == "inverse_std":
             # Maximum-likelihood weighting: each point's residual in units of its own standard
             # deviation (LPM: from the local residuals; H1: from the coherence).
-            sd = frf_std(pool)[sel]
+            var = frf_std(pool)[sel] ** 2
+            if isinstance(pool, LocalPolynomialEstimate):
+                # The LPM variance of one bin has only pool.dof complex degrees of freedom (1 for a
+                # single record): averaged over about 20 / dof neighbouring points, a weight cannot
+                # be made huge by a residual that happens to be small.
+                half = int(np.ceil(10.0 / pool.dof))
+                var = uniform_filter1d(var, 2 * half + 1, mode="nearest") if half > 0 else var
+            sd = np.sqrt(var)
             wt = 1.0 / np.maximum(sd, 1e-6 * np.median(sd))
         if mode == "relative":
             # Relative error: every mode counts, not only the largest peak (its NRMSE share
@@ -517,7 +525,7 @@ def identify(
     strictly_proper: bool = False,
     target_nrmse: float = 98.0,
     estimator: str = "lpm",
-    lpm_degree: int = 2,
+    lpm_degree: int = 4,
     lpm_stride: int = 4,
 ) -> Identification:
     """Run the identification of paper §2.2.1 (items 1-4) on a set of experiments.
@@ -551,7 +559,10 @@ def identify(
         2^19 Hann window underestimates by 12-18 %). "welch": the paper's H1 estimates. The Welch
         estimates and coherence are computed either way (Fig. 3, :meth:`Identification.welch_frfs`).
     lpm_degree : int
-        Local polynomial degree R of the LPM (window 2R + 3 bins).
+        Local polynomial degree R of the LPM (window 2R + 3 bins). Default 4: on a 0.05 %-damped
+        mode with 13 bins per half-power bandwidth the largest error inside that bandwidth is
+        0.8 % with R = 4 and 2.9 % with the customary R = 2 (noise-free record; the polynomial
+        cannot follow the resonance over the window), at twice the (small) cost.
     lpm_stride : int
         LPM estimates at every ``lpm_stride``-th DFT bin (default 4: the Welch grid's density on
         records four times the window; the fit costs what it cost on the Welch grid).

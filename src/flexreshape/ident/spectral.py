@@ -209,15 +209,43 @@ def frf_h1(
     if not np.any(u != u[0]):
         raise ValueError("frf_h1: u is constant over the recording; an active input is required")
     kw, n_avg = _welch_args("frf_h1", u.size, fs_hz, nperseg, overlap)
-    f, puu = signal.welch(u, detrend=detrend, **kw)
-    _, pyy = signal.welch(y, detrend=detrend, **kw)
-    _, puy = signal.csd(u, y, detrend=detrend, **kw)
     nps = kw["nperseg"]
-    puu, pyy, puy = (_two_sided(p, nps) for p in (puu, pyy, puy))
+    if detrend in ("constant", False, None):
+        f, puu, pyy, puy = _welch_triple(u, y, fs_hz, nps, kw["noverlap"], detrend == "constant")
+    else:
+        f, puu = signal.welch(u, detrend=detrend, **kw)
+        _, pyy = signal.welch(y, detrend=detrend, **kw)
+        _, puy = signal.csd(u, y, detrend=detrend, **kw)
+        puu, pyy, puy = (_two_sided(p, nps) for p in (puu, pyy, puy))
     tiny = np.finfo(float).tiny
     frf = puy / np.maximum(puu, tiny)
     coh = np.clip(np.abs(puy) ** 2 / np.maximum(puu * pyy, tiny), 0.0, 1.0)
     return FrequencyResponseEstimate(f, frf, coh, puu, pyy, puy, n_avg)
+
+
+def _welch_triple(u, y, fs_hz, nperseg, noverlap, remove_mean):
+    """Two-sided Welch auto and cross spectra of u and y from one pass over the segments.
+
+    The same estimates as scipy.signal.welch / csd with a periodic Hann window and density
+    scaling (test), but each segment's two FFTs are computed once instead of four times.
+    """
+    win = signal.get_window("hann", nperseg)
+    scale = 1.0 / (fs_hz * np.sum(win**2))
+    step = nperseg - noverlap
+    n_seg = 1 + (u.size - nperseg) // step
+    puu = np.zeros(nperseg // 2 + 1)
+    pyy = np.zeros(nperseg // 2 + 1)
+    puy = np.zeros(nperseg // 2 + 1, complex)
+    for i in range(n_seg):
+        su, sy = u[i * step : i * step + nperseg], y[i * step : i * step + nperseg]
+        if remove_mean:
+            su, sy = su - su.mean(), sy - sy.mean()
+        fu, fy = np.fft.rfft(su * win), np.fft.rfft(sy * win)
+        puu += fu.real**2 + fu.imag**2
+        pyy += fy.real**2 + fy.imag**2
+        puy += fu.conj() * fy
+    f = np.fft.rfftfreq(nperseg, 1.0 / fs_hz)
+    return f, puu * (scale / n_seg), pyy * (scale / n_seg), puy * (scale / n_seg)
 
 
 def pooled_frf(estimates) -> FrequencyResponseEstimate:
