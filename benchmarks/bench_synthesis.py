@@ -8,6 +8,12 @@
    < 60 s on 2 cores) also in units of one AB13DD call timed in the same run; gamma against the
    number of starts (minimax).
 2. Order-0 gammas on COMPleib problems beside the published values, per method.
+3. The evaluation speed-up (``paths``): the same start, the same iterations, once with the old code
+   path (``minimal=False, warm_start=False``: every plant as given, one ``AB13DD`` call per plant
+   and evaluation) and once with the default (numerically minimal plants, certified warm-started
+   max), on the design problem of ``flexreshape.design`` built from the synthetic plate of
+   ``tests/design`` (5 grid alphas + 4 stability-only alphas, as the pipeline's design stage) and
+   on the plate family of 1. Reported: the time ratio old/new and the gamma ratio new/old.
 
 Run: ``python -m benchmarks synthesis`` (with ``OPENBLAS_NUM_THREADS=1`` on a shared machine, as
 ``make`` sets it: threaded BLAS on these small matrices is many times slower when oversubscribed).
@@ -15,6 +21,7 @@ Run: ``python -m benchmarks synthesis`` (with ``OPENBLAS_NUM_THREADS=1`` on a sh
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -239,7 +246,60 @@ def compleib(starts=10, seed=0, methods=("bfgs", "minimax", "hybrid")):
                   f"{d.gamma / ref:6.4f}  {worst:11.4f}  {time.perf_counter() - t0:6.2f}")
 
 
+def _design_plants():
+    """The design stage's multi-model problem on the synthetic plate of ``tests/design``: nominal
+    ``P(alpha)`` at the grid alphas and, with the performance rows scaled by 0.2, at the
+    stability-only alphas between them (as ``design_controller`` builds them), state-balanced."""
+    import scipy.linalg
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "design"))
+    import synthetic
+
+    from flexreshape.design import design_weights, generalized_plant, reference_model
+
+    H = reference_model(synthetic.nominal_plant())
+    W = design_weights(synthetic.noise_weight(), 0.05)
+    G = synthetic.uncertain_plant()
+    plants, alphas = [], []
+    for a, weight in [(a, 1.0) for a in (-1.0, -0.5, 0.0, 0.5, 1.0)] + \
+                     [(a, 0.2) for a in (-0.75, -0.25, 0.25, 0.75)]:
+        gp = generalized_plant(G, H, W, alpha=a, epsilon=0.1)
+        P = gp.nominal()
+        rows = np.r_[np.full(P.noutputs - gp.nmeas, weight), np.ones(gp.nmeas)]
+        _, (sc, _) = scipy.linalg.matrix_balance(P.A, separate=True, permute=False)
+        plants.append(control.ss(P.A / sc[:, None] * sc[None, :], P.B / sc[:, None],
+                                 rows[:, None] * P.C * sc[None, :], rows[:, None] * P.D))
+        alphas.append(a)
+    return plants, np.array(alphas), gp.nmeas, gp.ncon
+
+
+def paths(max_iter=60):
+    """Old evaluation path against the default, same start and iterations (module docstring, 3)."""
+    print(f"evaluation paths, one start, {max_iter} iterations each (old: minimal=False, "
+          f"warm_start=False; new: the defaults):")
+    print("  problem               plants x states (minimal)  gamma old   gamma new   ratio new/old"
+          "  time old s  time new s  speed-up")
+    from flexreshape.synthesis.realization import minimal_realization
+
+    design = _design_plants()
+    plate, plate_alphas = plate_family(n_samples=2)
+    for name, (plants, alphas, nmeas, ncon) in (("design (synthetic)", design),
+                                                 ("plate family", (plate, plate_alphas, 1, 2))):
+        sizes = [minimal_realization(P, 1e-7).plant.nstates for P in plants]
+        out = {}
+        for label, opts in (("old", dict(minimal=False, warm_start=False)), ("new", {})):
+            t0 = time.perf_counter()
+            d = hinfstruct(plants, nmeas, ncon, 6, structure={"A": "tridiagonal"}, lpv=alphas,
+                           starts=1, seed=0, max_iter=max_iter, init_scale=0.1, **opts)
+            out[label] = (d.gamma, time.perf_counter() - t0)
+        (g_old, t_old), (g_new, t_new) = out["old"], out["new"]
+        print(f"  {name:20s}  {len(plants):3d} x {plants[0].nstates:3d} ({min(sizes)}-{max(sizes)})"
+              f"{'':10s}{g_old:10.5f}  {g_new:10.5f}  {g_new / g_old:13.5f}  {t_old:10.1f}"
+              f"  {t_new:10.1f}  {t_old / t_new:8.2f}")
+
+
 def main():
+    paths()
     paper_size()
     compleib()
 

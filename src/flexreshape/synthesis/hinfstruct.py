@@ -21,6 +21,7 @@ from .closed_loop import augment, partition
 from .minimax import minimax
 from .nonsmooth import OptimResult, bfgs, gradient_sampling
 from .objective import AbscissaObjective, MultiModelObjective, PeakPieces
+from .realization import minimal_realization
 from .tunable import AffineLPV, TunableStateSpace, unpack
 
 
@@ -299,7 +300,7 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
                tol: float = 1e-7, max_iter: int = 300, ftol: float = 1e-6,
                sampling: bool = False, stability_margin: float = 1e-7,
                frequency_scale: float | None = None, method: str = "hybrid",
-               verbose: bool = False, callback: Callable | None = None) -> StructuredDesign:
+               minimal: bool = True, warm_start: bool = True, verbose: bool = False, callback: Callable | None = None) -> StructuredDesign:
     """Structured (and affine LPV) multi-model H-infinity synthesis by nonsmooth optimisation.
 
     Minimises ``max_i ||F_l(P_i, K(alpha_i))||_inf`` over the free controller entries (paper
@@ -357,6 +358,19 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
         (a kink, stationarity, or relative decrease below 1e-4 over 10 steps) minimax for the
         remaining iterations (at least 20). The stabilisation phase always uses BFGS on the
         spectral abscissa.
+    minimal : bool
+        Optimise on a numerically minimal realisation of each plant
+        (:func:`~flexreshape.synthesis.realization.minimal_realization`: states whose Hankel
+        singular values are at the rounding level are removed; model-matching interconnections
+        carry many). The closed-loop transfer functions are the same to working precision and
+        every cost of the optimiser falls with the cube of the closed-loop order; the returned
+        gammas are always recomputed on the plants as given.
+    warm_start : bool
+        Evaluate the objective of the BFGS phase from the last peak frequencies: the max is
+        certified by the level-set iteration started at the best lower bound over all plants,
+        the other plants by one Hamiltonian test each
+        (:func:`~flexreshape.synthesis.certified.certified_max`; ``AB13DD`` where a test is
+        ambiguous). ``False``: one ``AB13DD`` call per plant.
     verbose : bool
         Print progress (one line per 20 iterations and per start).
     callback : callable, optional
@@ -402,8 +416,11 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
     if not isinstance(starts, int | np.integer) or starts < 1:
         raise ValueError(f"hinfstruct: starts must be an integer >= 1, got {starts!r}")
     tun = _build_tunable(order, nmeas, ncon, structure, lpv)
-    aug = [augment(P, nmeas, ncon, tun.order) for P in plants]
-    obj_phys = MultiModelObjective(aug, tun, alphas, stability_margin=stability_margin, tol=tol)
+    work = ([minimal_realization(P, stability_margin).plant for P in plants] if minimal
+            else plants)
+    aug = [augment(P, nmeas, ncon, tun.order) for P in work]
+    obj_phys = MultiModelObjective(aug, tun, alphas, stability_margin=stability_margin, tol=tol,
+                                   warm_start=warm_start)
     w0 = _characteristic_frequency(plants) if frequency_scale is None else float(frequency_scale)
     if not (np.isfinite(w0) and w0 > 0):
         raise ValueError(f"hinfstruct: frequency_scale must be a positive number, got {w0!r}")

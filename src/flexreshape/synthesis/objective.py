@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .certified import certified_max
 from .closed_loop import (
     AugmentedPlant,
     ModalLoop,
@@ -72,18 +73,28 @@ class MultiModelObjective:
     active_tol : float
         Plants within ``active_tol * max`` of the max contribute to the subgradient (averaged), which
         makes the direction less sensitive to which of two nearly equal peaks is reported.
+    warm_start : bool
+        With ``active_tol = 0``, evaluate the max by :func:`~flexreshape.synthesis.certified.
+        certified_max` from the peak frequencies of the last evaluation (one Hamiltonian
+        eigenvalue test for most plants) instead of one ``AB13DD`` call per plant; the value is
+        certified to the same relative ``tol``.
     """
 
     def __init__(self, plants, tunable, alphas=None, *, stability_margin=1e-7, tol=1e-7,
-                 active_tol=0.0):
+                 active_tol=0.0, warm_start=True):
         self.plants = list(plants)
         self.tunable = tunable
         self.alphas = None if alphas is None else np.asarray(alphas, dtype=float)
         self.stability_margin = float(stability_margin)
         self.tol = float(tol)
         self.active_tol = float(active_tol)
+        self.warm_start = bool(warm_start)
         self.n_evaluations = 0
+        self.n_certified_fallbacks = 0
         self._order = np.arange(len(self.plants))
+        # peak frequency of each plant at the last full evaluation: sigma_max there is a cheap
+        # lower bound of the norm at a nearby point (rad/s; nan until known)
+        self._peaks = np.full(len(self.plants), np.nan)
         # plants with equal state dimension are stacked for the batched closed-loop algebra
         self._groups = []
         sizes = np.array([p.Abar.shape[0] for p in self.plants])
@@ -141,15 +152,19 @@ class MultiModelObjective:
     def __call__(self, theta: np.ndarray, bound: float = np.inf):
         """``(f, g)`` with ``f = max_i gamma_i`` (``inf`` if any closed loop is unstable).
 
-        With a finite ``bound`` (a line search's sufficient-decrease level) the norms are computed
-        in decreasing order of their last values and the evaluation stops at the first one that
-        reaches ``bound``: it then returns that norm (a lower bound of ``f``, enough to reject the
-        trial step) and ``g = None``. This saves most norm computations on rejected steps.
+        With a finite ``bound`` (a line search's sufficient-decrease level) the evaluation stops
+        as soon as ``f >= bound`` is certain and returns a lower bound of ``f`` that reaches
+        ``bound`` with ``g = None`` (enough to reject the trial step): first ``sigma_max`` at each
+        plant's peak frequency of the last full evaluation (one complex solve each; the peaks of
+        a nearby point move little), then the norms in decreasing order of their last values.
+        This saves most norm computations on rejected steps.
         """
         self.n_evaluations += 1
         Acl, Bcl, Ccl, Dcl, absc = self.closed_loops(theta)
         if np.any(absc >= -self.stability_margin):
             return np.inf, None
+        if self.warm_start and self.active_tol == 0.0:
+            return self._certified_call(theta, bound, Acl, Bcl, Ccl, Dcl)
         gam = np.empty(len(self.plants))
         peak = np.empty(len(self.plants))
         for i in self._order:
@@ -157,6 +172,7 @@ class MultiModelObjective:
             if gam[i] >= bound:
                 return float(gam[i]), None
         self._order = np.argsort(-gam)
+        self._peaks = peak
         fmax = float(np.max(gam))
         active = np.flatnonzero(gam >= fmax * (1.0 - self.active_tol))
         g = np.zeros(theta.size)
@@ -165,6 +181,19 @@ class MultiModelObjective:
             g += self._pick(G, i)
         return fmax, g / active.size
 
+    def _certified_call(self, theta, bound, Acl, Bcl, Ccl, Dcl):
+        """``__call__`` by :func:`~flexreshape.synthesis.certified.certified_max` from the last
+        peaks: the max is certified to ``tol``, the other plants only below it."""
+        loops = list(zip(Acl, Bcl, Ccl, Dcl, strict=True))
+        res = certified_max(loops, [[w] for w in self._peaks], self.tol, bound)
+        self.n_certified_fallbacks += res.fallbacks
+        if res.exceeded:
+            return res.value, None
+        self._order = np.argsort(-res.lower)
+        self._peaks = res.frequencies
+        i = res.index
+        _, G = sigma_gradient(self.plants[i], Acl[i], Bcl[i], Ccl[i], Dcl[i], res.frequency)
+        return res.value, self._pick(G, i)
 
     def bundle(self, theta: np.ndarray, eps: float = 1e-3, max_plants: int = 8) -> np.ndarray:
         """Subgradients at every eps-active peak of every eps-active plant, shape ``(n, k)``.
