@@ -53,3 +53,25 @@ def test_identify_rejects_bad_recordings(recordings):
     one = Recording(np.column_stack([np.r_[np.zeros(100), np.ones(300)], np.zeros(400)]), np.ones((400, 1)), 2000.0)
     with pytest.raises(ValueError, match=r"no actuator phase for input\(s\) \[1\]"):
         estimate_experiment(one)
+
+
+def test_identify_fits_the_lpm_estimates_and_keeps_the_welch_ones(identification, known_plant):
+    # The plant is fitted to the LPM estimates (frfs); the Welch H1 estimates stay for Fig. 3.
+    from flexreshape.ident import FrequencyResponseEstimate
+    from flexreshape.ident.local_polynomial import LocalPolynomialEstimate
+
+    assert identification.estimator == "lpm"
+    assert all(isinstance(e, LocalPolynomialEstimate) for e in identification.frfs(0))
+    assert all(isinstance(e, FrequencyResponseEstimate) for e in identification.welch_frfs(0))
+    # reference: the known plant's exact sampled response at the LPM bins
+    e = identification.frfs(0)[0]
+    sel = (e.f_hz > 5) & (e.f_hz < 160) & (e.coherence > 0.99)
+    rel = np.abs(e.frf[sel] / known_plant.frequency_response(e.f_hz[sel])[:, 0] - 1)
+    assert np.median(rel) < 0.02
+
+
+def test_identify_and_estimate_experiment_reject_bad_estimator_settings(recordings):
+    with pytest.raises(ValueError, match="identify: estimator must be 'lpm' or 'welch', got 'h2'"):
+        identify(recordings, estimator="h2")
+    with pytest.raises(ValueError, match="estimate_experiment: lpm_length must be in 8.."):
+        estimate_experiment(recordings[0], lpm_band_hz=(5.0, 160.0), lpm_length=10**9)
