@@ -18,10 +18,10 @@ from flexreshape.ident import (
     multiplicative_weights,
     paper_schedule,
 )
-from flexreshape.ident.identify import fit_plant
 from flexreshape.ident.local_polynomial import pooled_estimate
-from flexreshape.ident.modal import frequency_response
+from flexreshape.ident.modal import balanced_reduction, frequency_response, modal_form
 from flexreshape.ident.uncertainty import discrepancy_curve
+from flexreshape.ident.vector_fit import nrmse
 
 testbed = pytest.importorskip("flexreshape.testbed")
 
@@ -119,10 +119,11 @@ def test_twin_noise_weight_bounds_99_percent_of_the_noise_asd(twin_run):
 
 @pytest.fixture(scope="module")
 def twin_order14(twin_run):
-    # The paper's order 14 from the same estimates (the quick pipeline's order).
+    # The paper's order 14 from the same channel fits (what fit_plant(order=14) reduces: the
+    # vector fits do not depend on the order), in modal form.
     tb, idn, _ = twin_run
-    plant = fit_plant([idn.frfs(j) for j in range(2)], order=14, strictly_proper=True)
-    return tb, idn, plant, additive_weights([idn.frfs(j) for j in range(2)], plant.system)
+    modal = modal_form(balanced_reduction(idn.plant.aggregated, 14))
+    return tb, idn, modal, additive_weights([idn.frfs(j) for j in range(2)], modal.system)
 
 
 def _pairs_near(system, f_hz, rel=5e-3):
@@ -165,8 +166,12 @@ def test_twin_first_bending_mode_is_one_pole_pair_close_to_the_truth(twin_run, t
 
 @pytest.mark.slow
 def test_twin_order_14_reaches_98_percent_nrmse_on_the_pooled_lpm_frfs(twin_order14):
-    _, _, plant14, _ = twin_order14
-    assert np.all(plant14.nrmse_pooled >= 98.0)
+    _, idn, plant14, _ = twin_order14
+    for j in range(2):
+        pool = pooled_estimate(idn.frfs(j))
+        sel = (pool.f_hz >= 5.0) & (pool.f_hz <= 160.0)
+        g = frequency_response(plant14.system, pool.omega_rad_s[sel])[:, 0, j]
+        assert nrmse(pool.frf[sel], g) >= 98.0
 
 
 @pytest.mark.slow
