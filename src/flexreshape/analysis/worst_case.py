@@ -9,7 +9,7 @@ import numpy as np
 
 from flexreshape.analysis.frequency_grid import analysis_grid
 from flexreshape.analysis.mu import MuSolver
-from flexreshape.analysis.mu_intervals import from_nu, prepare_realisation
+from flexreshape.analysis.mu_intervals import from_nu, prepare_realisation, to_nu
 from flexreshape.analysis.mu_structure import parse_blk
 from flexreshape.analysis.robust import (
     INTERVAL_INFLATION,
@@ -19,14 +19,23 @@ from flexreshape.analysis.robust import (
     _gaps,
     _unpack_usys,
 )
+from flexreshape.analysis.worst_case_lower import GainAscent
+from flexreshape.analysis.worst_case_upper import PASS, SkewedBound
 
 __all__ = ["WorstCaseGain", "worst_case_gain"]
 
-_GAP = 1e-2  # first certification level: (1 + _GAP) * best lower bound
-_BISECT_RTOL = 2e-3
-_LOWER_ROUNDS = 2
+_GAP = 1e-2  # first test level of the D-G solver: (1 + _GAP) * best lower bound
+_MARGIN = 1e-2  # points other than the peak are refined to 1 % below the running peak
 _MAX_ROUNDS = 30
-_PASS = 1.0 - 1e-9  # mu upper bound below this passes the robust-performance test
+_N_CANDIDATES = 6  # frequencies whose lower bound is optimised with the frequency free
+_N_STARTS = 3  # starts of that optimisation per candidate
+_SCREEN_ITERS = 8
+_RS_CHECK = 6  # frequencies with a robust-stability lower bound before the sweep
+_PEAK_ITERS = 300
+_REFINE_ITERS = 60
+_NEAR = 1.2  # BFGS on gamma(x) only from scalings this close to the target
+_SOLVE_ITERS = 400
+_LEVEL_STEPS = 6
 
 
 @dataclass(frozen=True)
@@ -73,13 +82,6 @@ def _perf_structure(blk, ny, nu):
     )
 
 
-def _scaled(Mk, nz, gamma):
-    """M_gamma: the performance outputs divided by gamma."""
-    Mg = Mk.copy()
-    Mg[nz:, :] /= gamma
-    return Mg
-
-
 def _admissible(st_unc, delta_unc):
     """Clip a perturbation into the unit structured ball (real parts of real blocks to [-1, 1])."""
     out = delta_unc.copy()
@@ -97,13 +99,191 @@ def _admissible(st_unc, delta_unc):
     return out
 
 
-def _gain(Mk, nz, nw, delta):
-    M11, M12, M21, M22 = Mk[:nz, :nw], Mk[:nz, nw:], Mk[nz:, :nw], Mk[nz:, nw:]
-    X = np.eye(nz) - M11 @ delta
-    if np.linalg.cond(X) > 1e12:
-        return 0.0
-    F = M22 + M21 @ delta @ np.linalg.solve(X, M12)
-    return float(np.linalg.svd(F, compute_uv=False)[0])
+class _PerformanceSweep:
+    """Certified skewed-mu bounds gamma_k over a frequency grid, tight only where they can be the peak.
+
+    Every point first gets the explicit bound of its Osborne (D-only) scalings with the best
+    performance scaling (batched over the grid). The point of the best lower bound is minimised to
+    convergence; the others, taken outwards from it in frequency, are refined only while above the
+    target (1 % below the running peak): by the scalings of their nearest neighbours (one
+    closed-form evaluation each), then by L-BFGS on gamma(D, G) from the best of them. A point
+    without any finite start (no scaling at hand proves robust stability there) first gets a D-G
+    solve of the robust-performance mu test at a generous level, which only has to pass.
+    """
+
+    def __init__(self, sb, nz, nu, stack, level):
+        self.sb, self.nz = sb, nz
+        self.nu = list(np.asarray(nu, dtype=float))
+        self.stack = list(stack)
+        self.padded = list(sb.st.pad(np.asarray(stack)))
+        self.level = float(level)
+        n = len(self.stack)
+        self.gam = np.full(n, np.inf)
+        self.x = [None] * n
+        self.polished = set()
+        self.peak = 0.0
+        self.floor = 0.0  # best lower bound
+        self._first_level(np.arange(n))
+
+    def _first_level(self, idx):
+        sb = self.sb
+        Mp = np.array([self.padded[k] for k in idx])
+        Ml = Mp.copy()
+        Ml[:, sb.nd :, :] /= self.level
+        X, _ = sb.S.osborne_stack(Ml)
+        s = sb.S._sl
+        logd = X[:, s[0] : s[1]][:, sb.S.diag_group[: sb.nd]]
+        d = np.exp(2.0 * (logd - logd.mean(axis=1, keepdims=True)))
+        nd = sb.nd
+        D_D = np.zeros((len(idx), nd, nd), dtype=complex)
+        D_D[:, np.arange(nd), np.arange(nd)] = d
+        gam, rel = sb.best_perf_scale(Mp, D_D, np.zeros_like(D_D))
+        for i, k in enumerate(idx):
+            if np.isfinite(gam[i]):
+                self.x[k] = sb.with_perf_scale(X[i], rel[i])
+                self.gam[k] = sb.gamma(self.padded[k], self.x[k])
+
+    def target(self):
+        return max(self.peak, (1.0 + _GAP) * self.floor) / (1.0 + _MARGIN)
+
+    def _neighbours(self, k):
+        """Nearest points with scalings, one on each side in frequency."""
+        ref = np.array([j for j in range(len(self.x)) if j != k and self.x[j] is not None])
+        if ref.size == 0:
+            return []
+        nus = np.asarray(self.nu)[ref]
+        srt = np.argsort(nus)
+        ref, nus = ref[srt], nus[srt]
+        pos = np.searchsorted(nus, self.nu[k])
+        return [int(ref[p]) for p in (pos - 1, pos) if 0 <= p < ref.size]
+
+    def refine(self, k, target, maxiter=_REFINE_ITERS):
+        """Bring gamma_k below the target (or find that k raises the running peak)."""
+        sb, Mp = self.sb, self.padded[k]
+        g, x = self.gam[k], self.x[k]
+        for j in self._neighbours(k):
+            gj = sb.gamma(Mp, self.x[j])
+            if gj < g:
+                g, x = gj, self.x[j]
+        if g > target and x is not None and g <= _NEAR * target:
+            g, x = sb.minimise(Mp, x, maxiter, target)
+        if g > target:
+            # The D-G solver of the robust-performance mu test at the target level, warm-started from
+            # the best scalings at hand; passing it gives gamma(x) <= target.
+            g_s, x_s = self._solve(k, max(target, self.level), x)
+            if g_s < g:
+                g, x = g_s, x_s
+        self.gam[k], self.x[k] = g, x
+        self.peak = max(self.peak, g) if np.isfinite(g) else np.inf
+
+    def _solve(self, k, level, x0):
+        """(gamma(x), x) for the D-G scalings x of mu(M_level(j w_k)); the level rises until finite."""
+        sb = self.sb
+        for _ in range(6):
+            Mg = self.padded[k].copy()
+            Mg[sb.nd :, :] /= level
+            beta, x, _ = sb.S.solve(Mg, x0, None, _SOLVE_ITERS, PASS)
+            g = sb.gamma(self.padded[k], x)
+            if np.isfinite(g):
+                return g, x
+            x0, level = x, level * max(2.0, beta**2)
+        return np.inf, None
+
+    def peak_solve(self, k):
+        """Tight bound at k: the mu test at (1 + _GAP) x the lower bound (raised by 5 % while it fails),
+        then BFGS on gamma(x) from the passing scalings."""
+        level = max(self.level, (1.0 + _GAP) * self.floor)
+        g, x = self._solve(k, level, self.x[k])
+        for _ in range(_LEVEL_STEPS):
+            if g <= level:
+                break
+            level *= 1.05
+            g_new, x_new = self._solve(k, level, x)
+            if g_new < g:
+                g, x = g_new, x_new
+        if x is not None:
+            g, x = self.sb.minimise(self.padded[k], x, _PEAK_ITERS)
+        if g < self.gam[k]:
+            self.gam[k], self.x[k] = g, x
+        self.peak = max(self.peak, self.gam[k])
+
+    def polish(self, n_max=3):
+        for _ in range(n_max):
+            k = int(np.argmax(self.gam))
+            if k in self.polished or not np.isfinite(self.gam[k]):
+                break
+            self.polished.add(k)
+            self.peak_solve(k)
+        self.peak = float(np.max(self.gam))
+
+    def run(self, k0):
+        """Refine outwards from index k0 (the points must be sorted by frequency)."""
+        n = len(self.stack)
+        self.peak_solve(k0)
+        self.polished.add(k0)
+        for step in range(1, n):
+            for k in (k0 - step, k0 + step):
+                if 0 <= k < n and self.gam[k] > self.target():
+                    self.refine(k, self.target())
+        self.polish()
+        return self
+
+    def add(self, nu, Mk, target):
+        k = len(self.stack)
+        self.nu.append(float(nu))
+        self.stack.append(Mk)
+        self.padded.append(self.sb.st.pad(Mk))
+        self.gam = np.append(self.gam, np.inf)
+        self.x.append(None)
+        self._first_level([k])
+        if self.gam[k] > target:
+            self.refine(k, target)
+        return k
+
+    def certified(self, k):
+        """Certified gamma_k and its scalings (Dz, Dw, G) in the original coordinates."""
+        if self.x[k] is None or not np.isfinite(self.gam[k]):
+            return np.inf, None
+        return self.sb.certify(self.stack[k], self.nz, self.x[k], self.gam[k])
+
+
+def _lower_bounds(ga, Mj, omega, st_unc, solver, nz, nw, seed):
+    """Per-frequency gains of first-order perturbations, then a free-frequency ascent at the top."""
+    nf = omega.size
+    screen = np.zeros(nf)
+    deltas = [None] * nf
+    for k in range(nf):
+        d0 = ga.first_order_start(Mj[k])
+        screen[k], _, deltas[k] = ga.ascend(omega[k], d0, None, _SCREEN_ITERS, Mk=Mj[k])
+    rng = np.random.default_rng(seed)
+    # Local maxima of the screening bound, largest first.
+    order = np.argsort(-screen)
+    cand = []
+    for k in order:
+        if all(abs(int(k) - c) > 1 for c in cand):
+            cand.append(int(k))
+        if len(cand) == _N_CANDIDATES:
+            break
+    best = (screen[order[0]], float(omega[order[0]]), deltas[order[0]])
+    for k in cand:
+        lo_w = omega[max(k - 1, 0)]
+        hi_w = omega[min(k + 1, nf - 1)]
+        starts = [deltas[k]]
+        gamma = max(screen[k], 1e-300)
+        Mg = Mj[k].copy()
+        Mg[nz:, :] /= gamma
+        mu_lo, dhat = solver.lower(Mg, quick=True)
+        if mu_lo > 0:
+            starts.append(_admissible(st_unc, dhat[:nw, :nz] * mu_lo))
+        while len(starts) < _N_STARTS:
+            q0, th0, dirs = ga.start(deltas[k])
+            starts.append(ga.delta(rng.uniform(-1, 1, q0.size), rng.uniform(0, 2 * np.pi, th0.size),
+                                   dirs))
+        for d0 in starts:
+            g, w, d = ga.ascend(float(omega[k]), d0, (lo_w, hi_w) if hi_w > lo_w else None)
+            if g > best[0]:
+                best = (g, w, d)
+    return screen, deltas, best
 
 
 def worst_case_gain(usys, omega=None, *, seed=0):
@@ -114,9 +294,11 @@ def worst_case_gain(usys, omega=None, *, seed=0):
     usys : UncertainSystem
         Stable nominal system with uncertainty (``.M``, ``.blk``, ``.nz``, ``.nw``).
     omega : array_like, optional
-        Frequencies (rad/s); default log grid plus dense points at lightly damped poles.
+        Frequencies (rad/s); default log grid plus dense points at lightly damped poles. The upper
+        bound is extended from the grid to all frequencies (``fully_certified``), so a coarse grid
+        that covers the resonances is enough.
     seed : int
-        Seed of the lower-bound restarts.
+        Seed of the random starts of the lower-bound search.
 
     Returns
     -------
@@ -132,17 +314,32 @@ def worst_case_gain(usys, omega=None, *, seed=0):
     Robust-performance formulation (main loop theorem): with Delta_P a full complex
     n_u x n_y block and M_gamma = diag(I, I / gamma) M, mu_{diag(Delta, Delta_P)}(M_gamma(j w)) < 1
     proves robust stability at w and sigma_max(F_u(M(j w), Delta)) < gamma for every admissible Delta.
-    The upper bound is the smallest gamma (to 0.2 %) passing this certified test, per frequency near
-    the peak, and it is extended from the grid to frequency intervals by the Hamiltonian test of
-    :mod:`flexreshape.analysis.mu_intervals` applied to M_gamma (gaps get new points); with
-    ``fully_certified`` it bounds the worst-case gain at all frequencies. The lower bound takes the uncertainty part of the mu lower-bound perturbation of
-    M_gamma, projects it into the unit ball and evaluates sigma_max of the perturbed system; gamma is
-    then updated to that value (two rounds).
+
+    Upper bound, per frequency: for given D-G scalings the smallest certified gamma is explicit
+    (:mod:`flexreshape.analysis.worst_case_upper`), so no bisection over gamma is needed. Every grid
+    point gets the bound of its Osborne scalings (one batched pass); points above 1 % below the
+    running peak are refined from their neighbours' scalings and by BFGS on gamma(D, G); the peak is
+    minimised to convergence (the skewed-mu D-G bound). Each gamma_k is certified on the original
+    matrix inequality, and extended to frequency intervals by the Hamiltonian test of
+    :mod:`flexreshape.analysis.mu_intervals` on M_gamma* (the scalings of a grid point stay valid for
+    every gamma >= gamma_k); gaps get new points. With ``fully_certified`` ``upper`` bounds the
+    worst-case H-infinity norm.
+
+    Lower bound: at every grid point a first-order (vertex / phase-aligned) perturbation is improved by
+    a few L-BFGS-B steps on sigma_max(F_u(M(j w), Delta)); at the largest local maxima the same ascent
+    runs with the frequency free inside its grid cell, from that perturbation, from the mu lower-bound
+    perturbation of M_gamma and from a random one (:mod:`flexreshape.analysis.worst_case_lower`). The
+    best perturbation is evaluated on the uncertain system.
+
+    Loops that are not robustly stable: a verified mu lower bound >= 1 of the uncertainty channels
+    (checked at the largest D-only mu bounds and largest gains, and wherever no scaling proves robust
+    stability) gives ``lower = upper = inf`` with ``delta`` the destabilising perturbation.
 
     References
     ----------
     Paper §3.3 and Fig. 15 (worst-case gains); K. Zhou, J. C. Doyle, K. Glover, *Robust and Optimal
-    Control*, 1996, Thm. 11.9 (main loop theorem); MATLAB Robust Control Toolbox ``wcgain``.
+    Control*, 1996, Thm. 11.9 (main loop theorem); MATLAB Robust Control Toolbox ``wcgain``;
+    G. Ferreres, J.-M. Biannic, IEEE TAC 1998 (skewed mu).
     """
     fname = "worst_case_gain"
     M, st_unc, nz, nw = _unpack_usys(usys, fname)
@@ -159,76 +356,57 @@ def worst_case_gain(usys, omega=None, *, seed=0):
         omega_arr = analysis_grid(np.asarray(M.A, dtype=float), dt)
     else:
         omega_arr = _check_omega(omega, dt, fname)
-    Mj = (
-        np.asarray(usys.frequency_response(omega_arr))
-        if M.nstates
-        else np.asarray(M.D, complex)[None]
-    )
+    A, B, C, D = (np.asarray(x, dtype=float) for x in (M.A, M.B, M.C, M.D))
+    Mj = (np.asarray(usys.frequency_response(omega_arr)) if M.nstates
+          else np.asarray(M.D, complex)[None])
     st = _perf_structure(usys.blk, ny, nu)
-    # The lower bound is evaluated at many frequencies here (every third one and the ten largest
-    # nominal gains) and then checked on the perturbed system: no random real searches, which cost
-    # about ten power iterations each.
     solver = MuSolver(st, seed=seed, search_starts=0)
-    nf = omega_arr.size
+    rs_solver = MuSolver(st_unc, seed=seed, search_starts=1)
+    ga = GainAscent((A, B, C, D, dt), st_unc, nz, nw)
     nominal = np.array([np.linalg.svd(Mk[nz:, nw:], compute_uv=False)[0] for Mk in Mj])
 
-    # Lower bounds at every 3rd frequency (quick) and at the 10 largest nominal gains (thorough).
-    lower = np.zeros(nf)
-    deltas = [None] * nf
-    top = set(np.argsort(-nominal)[:10].tolist())
-    cand = np.unique(np.concatenate([np.arange(0, nf, 3), list(top)]))
-    for k in cand:
-        gamma = max(nominal[k], 1e-300)
-        best, best_d = _gain(Mj[k], nz, nw, np.zeros((nw, nz))), np.zeros((nw, nz), dtype=complex)
-        for _ in range(_LOWER_ROUNDS):
-            mu_lo, dhat = solver.lower(_scaled(Mj[k], nz, gamma), quick=k not in top)
-            if mu_lo <= 0:
-                break
-            d = _admissible(st_unc, dhat[:nw, :nz] * mu_lo)
-            g = _gain(Mj[k], nz, nw, d)
-            if g > best:
-                best, best_d = g, d
-            gamma = max(best, gamma)
-        lower[k], deltas[k] = best, best_d
-    kc = int(np.argmax(lower))
-    gamma_l = lower[kc]
+    # Robust stability first: a destabilising perturbation makes the gain unbounded.
+    _, rs_osb = rs_solver.upper_solver.osborne_stack(st_unc.pad(Mj[:, :nz, :nw]))
+    unstable = _destabilising(rs_solver, Mj, np.argsort(-rs_osb)[:_RS_CHECK], nz, nw)
+    if unstable is not None:
+        return _unbounded(omega_arr, Mj, nominal, *unstable)
 
-    # Certified upper bounds: one test at (1 + gap) * gamma_l, bisection where it fails.
-    level = (1 + _GAP) * max(gamma_l, 1e-300)
-    upper, scal = np.empty(nf), [None] * nf
-    for k in range(nf):
-        upper[k], scal[k] = _upper_at(solver, Mj[k], nz, level)
+    screen, deltas, (g_lo, w_c, d_c) = _lower_bounds(ga, Mj, omega_arr, st_unc, solver, nz, nw, seed)
+    if not np.isfinite(g_lo):
+        unstable = _destabilising(rs_solver, Mj, np.argsort(-screen)[:_RS_CHECK], nz, nw)
+        if unstable is not None:
+            return _unbounded(omega_arr, Mj, nominal, *unstable)
+    lower = screen.copy()
+    if M.nstates and not np.any(omega_arr == w_c):
+        # The critical frequency joins the grid (sorted: the sweep refines outwards from it).
+        pos = int(np.searchsorted(omega_arr, w_c))
+        omega_arr = np.insert(omega_arr, pos, w_c)
+        Mj = np.insert(Mj, pos, np.asarray(usys.frequency_response([w_c]))[0], axis=0)
+        nominal = np.insert(nominal, pos, np.linalg.svd(Mj[pos][nz:, nw:], compute_uv=False)[0])
+        lower = np.insert(lower, pos, g_lo)
+        deltas.insert(pos, d_c)
+    else:
+        pos = int(np.argmin(np.abs(omega_arr - w_c)))
+        lower[pos], deltas[pos] = g_lo, d_c
 
-    # Interval certificate at gamma* (the scalings of every grid point stay valid for gamma >= gamma_k,
-    # because dividing the performance rows further only decreases M^H D M and leaves G M unchanged).
+    sweep = _PerformanceSweep(SkewedBound(st), nz, to_nu(omega_arr, dt), Mj,
+                              (1 + _GAP) * max(g_lo, 1e-300))
+    sweep.floor = g_lo
+    sweep.run(pos)
+    bad = np.flatnonzero(~np.isfinite(sweep.gam))
+    if bad.size:
+        unstable = _destabilising(rs_solver, Mj, bad[:_RS_CHECK], nz, nw, quick=False)
+        if unstable is not None:
+            return _unbounded(omega_arr, Mj, nominal, *unstable)
+    cert = [sweep.certified(k) for k in range(len(sweep.stack))]
+    upper = np.array([c[0] for c in cert])
+    scal = [c[1] for c in cert]
+
     full = M.nstates == 0
     intervals = []
     if M.nstates and np.all(np.isfinite(upper)):
-        A, B, C, D = (np.asarray(x, dtype=float) for x in (M.A, M.B, M.C, M.D))
-        for _ in range(_MAX_ROUNDS):
-            gstar = (1 + INTERVAL_INFLATION) * upper.max()
-            S = np.concatenate([np.ones(nz), np.full(ny, 1.0 / gstar)])
-            real = prepare_realisation(A, B, S[:, None] * C, S[:, None] * D, dt)
-            ok = [k for k in range(nf) if scal[k] is not None]
-            intervals = _cover(real, dt, omega_arr[ok], upper[ok], [scal[k] for k in ok], 1.0)
-            gaps = _gaps(intervals, np.inf)
-            if not gaps:
-                full = True
-                break
-            new_nu = np.array(
-                [0.5 * (a + b) if np.isfinite(b) else max(2 * a, a + 1.0) for a, b in gaps]
-            )
-            new_w = from_nu(new_nu, dt)
-            Mn = np.asarray(usys.frequency_response(new_w))
-            for w, Mk in zip(new_w, Mn, strict=True):
-                u_k, s_k = _upper_at(solver, Mk, nz, gstar / (1 + INTERVAL_INFLATION))
-                omega_arr = np.append(omega_arr, w)
-                Mj = np.concatenate([Mj, Mk[None]])
-                upper, lower = np.append(upper, u_k), np.append(lower, 0.0)
-                nominal = np.append(nominal, np.linalg.svd(Mk[nz:, nw:], compute_uv=False)[0])
-                scal.append(s_k)
-                deltas.append(None)
-            nf = omega_arr.size
+        intervals, full, upper, scal, omega_arr, lower, deltas, nominal = _certify_intervals(
+            usys, sweep, (A, B, C, D, dt), nz, nw, omega_arr, upper, scal, lower, deltas, nominal)
     order = np.argsort(omega_arr)
     omega_arr, upper, lower, nominal = omega_arr[order], upper[order], lower[order], nominal[order]
     deltas = [deltas[i] for i in order]
@@ -236,13 +414,13 @@ def worst_case_gain(usys, omega=None, *, seed=0):
     gamma_l = lower[kc]
     gamma_u = (1 + INTERVAL_INFLATION) * upper.max() if (full and M.nstates) else upper.max()
     delta = deltas[kc]
-    # Verification on the uncertain system itself when it offers evaluate() (it should match _gain).
-    if hasattr(usys, "evaluate") and M.nstates:
-        F = np.asarray(usys.evaluate([omega_arr[kc]], delta))[0]
+    # Verification on the uncertain system itself (it should match the ascent's value).
+    F = np.asarray(usys.evaluate([omega_arr[kc]], delta))[0] if M.nstates else None
+    if F is not None:
         gamma_l = float(np.linalg.svd(F, compute_uv=False)[0])
+        lower[kc] = gamma_l
     if intervals:
-        iv = np.array(sorted(intervals))
-        intervals = from_nu(iv, dt)
+        intervals = from_nu(np.array(sorted(intervals)), dt)
     return WorstCaseGain(
         lower=float(gamma_l),
         upper=float(max(gamma_u, gamma_l)),
@@ -257,25 +435,95 @@ def worst_case_gain(usys, omega=None, *, seed=0):
     )
 
 
-def _upper_at(solver, Mk, nz, level):
-    """Smallest certified gamma >= level (to _BISECT_RTOL) at one frequency, with its scalings."""
-    beta, Dz, Dw, G, _ = solver.upper(_scaled(Mk, nz, level), beta_stop=_PASS)
-    if beta < _PASS:
-        return level, (Dz, Dw, G)
-    lo_g, hi_g, sc = level, 2 * level, None
-    while True:
-        beta, Dz, Dw, G, _ = solver.upper(_scaled(Mk, nz, hi_g), beta_stop=_PASS)
-        if beta < _PASS:
-            sc = (Dz, Dw, G)
+def _certify_intervals(usys, sweep, real_data, nz, nw, omega_arr, upper, scal, lower, deltas,
+                       nominal):
+    """Hamiltonian interval certificate at gamma* = (1 + INTERVAL_INFLATION) max gamma_k."""
+    A, B, C, D, dt = real_data
+    ny = C.shape[0] - nz
+    intervals, full = [], False
+
+    def realisation(gstar):
+        S = np.concatenate([np.ones(nz), np.full(ny, 1.0 / gstar)])
+        return prepare_realisation(A, B, S[:, None] * C, S[:, None] * D, dt)
+
+    def scaled(idx, gstar):
+        out = []
+        for k in idx:
+            Mg = sweep.stack[k].copy()
+            Mg[nz:, :] /= gstar
+            out.append(Mg)
+        return out
+
+    gstar = (1 + INTERVAL_INFLATION) * upper.max()
+    real = realisation(gstar)
+    ok = [k for k in range(upper.size) if scal[k] is not None]
+    intervals = _cover(real, dt, omega_arr[ok], upper[ok], [scal[k] for k in ok], 1.0,
+                       scaled(ok, gstar))
+    for _ in range(_MAX_ROUNDS):
+        gaps = _gaps(intervals, np.inf)
+        if not gaps:
+            full = True
             break
-        lo_g, hi_g = hi_g, 4 * hi_g
-        if hi_g > 1e8 * level:
-            return np.inf, None
-    while hi_g - lo_g > _BISECT_RTOL * hi_g:
-        mid = np.sqrt(lo_g * hi_g)
-        beta, Dz, Dw, G, _ = solver.upper(_scaled(Mk, nz, mid), beta_stop=_PASS)
-        if beta < _PASS:
-            hi_g, sc = mid, (Dz, Dw, G)
+        new_nu = np.array([0.5 * (a + b) if np.isfinite(b) else max(2 * a, a + 1.0) for a, b in gaps])
+        new_w = from_nu(new_nu, dt)
+        Mn = np.asarray(usys.frequency_response(new_w))
+        level = upper.max()
+        idx = []
+        for nu_k, w, Mk in zip(new_nu, new_w, Mn, strict=True):
+            k = sweep.add(nu_k, Mk, level * (1.0 - 0.5 * INTERVAL_INFLATION))
+            g_k, s_k = sweep.certified(k)
+            idx.append(k)
+            omega_arr = np.append(omega_arr, w)
+            upper, lower = np.append(upper, g_k), np.append(lower, 0.0)
+            nominal = np.append(nominal, np.linalg.svd(Mk[nz:, nw:], compute_uv=False)[0])
+            scal.append(s_k)
+            deltas.append(None)
+        if not np.all(np.isfinite(upper)):
+            break
+        if upper.max() > level:
+            # A gap point raised the peak: it gets the tight bound of the peak, then every interval is
+            # certified again at the new level.
+            k = int(np.argmax(upper))
+            if k not in sweep.polished:
+                sweep.polished.add(k)
+                sweep.peak_solve(k)
+                upper[k], scal[k] = sweep.certified(k)
+            gstar = (1 + INTERVAL_INFLATION) * upper.max()
+            real = realisation(gstar)
+            ok = [k for k in range(upper.size) if scal[k] is not None]
+            intervals = _cover(real, dt, omega_arr[ok], upper[ok], [scal[k] for k in ok], 1.0,
+                               scaled(ok, gstar))
         else:
-            lo_g = mid
-    return hi_g, sc
+            intervals += _cover(real, dt, omega_arr[idx], upper[idx], [scal[k] for k in idx], 1.0,
+                                scaled(idx, gstar))
+    return intervals, full, upper, scal, omega_arr, lower, deltas, nominal
+
+
+def _destabilising(rs_solver, Mj, idx, nz, nw, quick=True):
+    """(k, mu_lower, delta) of the first frequency in idx with a verified mu lower bound >= 1."""
+    for k in idx:
+        lo, d = rs_solver.lower(Mj[int(k)][:nz, :nw], quick=quick)
+        if lo < 1.0 and quick:
+            lo, d = rs_solver.lower(Mj[int(k)][:nz, :nw], quick=False, search_starts=0)
+        if lo >= 1.0:
+            return int(k), lo, d
+    return None
+
+
+def _unbounded(omega_arr, Mj, nominal, k, mu_lo, delta):
+    """Result for a loop that a perturbation of size 1 / mu_lo <= 1 destabilises."""
+    nf = omega_arr.size
+    lower = np.zeros(nf)
+    lower[k] = np.inf
+    return WorstCaseGain(
+        lower=np.inf,
+        upper=np.inf,
+        critical_frequency=float(omega_arr[k]),
+        delta=delta,
+        omega=omega_arr,
+        lower_per_freq=lower,
+        upper_per_freq=np.full(nf, np.inf),
+        nominal_gain=float(nominal.max()),
+        certified_intervals=np.zeros((0, 2)),
+        fully_certified=False,
+    )
