@@ -279,7 +279,7 @@ def analyze_stage(ctx: Context) -> dict:
     # certificate); the quick mode checks the grid points only
     summary["mu_fully_certified"] = bool(sm.get("fully_certified", False))
     for k in ("mu_peak_alpha", "mu_peak_frequency_hz", "mu_critical_alpha", "mu_critical_frequency_hz",
-              "mu_subsets", "worst_case"):
+              "mu_subsets", "worst_case", "mu_sensitivity"):
         if k in sm:
             summary[k] = sm[k]
     summary["robust_analysis"] = sm

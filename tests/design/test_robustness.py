@@ -223,6 +223,11 @@ def test_analyze_design_summary_and_figures(loops, tmp_path):
         # a subset of the uncertainty can only need a larger perturbation to destabilise
         assert sub["mu_peak_lower"] <= s["mu_peak_upper"] * (1 + 1e-9)
     assert s["worst_case"]["p"]["1"]["lower"] <= s["worst_case"]["p"]["1"]["upper"]
+    # mu is homogeneous in the ranges and its one-sided derivatives are sublinear: the block
+    # sensitivities add up to at least 100 % (exactly 100 where the bound is differentiable)
+    sens = s["mu_sensitivity"]["percent"]
+    assert set(sens) == {b.name for b in loops["G_exp"].blocks}
+    assert min(sens.values()) >= -0.5 and sum(sens.values()) >= 98.0
     assert {"fig14a", "fig14b", "fig15"} <= set(res.figures)
     assert all(p.exists() and p.stat().st_size > 10_000 for p in res.figures.values())
     assert len(msgs) >= 4 * 2

@@ -27,6 +27,7 @@ import numpy as np
 
 from flexreshape.analysis import robust_stability, worst_case_gain
 from flexreshape.analysis.frequency_grid import analysis_grid
+from flexreshape.analysis.sensitivity import margin_sensitivity
 from flexreshape.uncertain import UncertainSystem
 
 from .plant import closed_loop, generalized_plant
@@ -911,6 +912,15 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
     stab = stability_sweep(loops, alphas, omega, subsets=subsets,
                            subset_alphas=five if subset_alphas is None else subset_alphas,
                            certify=certify, seed=seed, progress=progress)
+    # which blocks limit the margin (robstab's info.Sensitivity), at the alpha and frequency where
+    # the combined lower bound peaks
+    comb = stab["combined"]
+    k_c = int(np.argmax(comb.peak_lower))
+    k_loop = int(np.flatnonzero(np.isclose(alphas, comb.alphas[k_c]))[0])
+    sens = margin_sensitivity(loops[k_loop], [comb.critical_frequency[k_c]], seed=seed)
+    _progress(progress, "margin sensitivity at alpha = {:+.2f}, {:.4g} Hz: {}".format(
+        comb.alphas[k_c], comb.critical_frequency[k_c] / (2 * np.pi),
+        ", ".join(f"{n} {v:.0f} %" for n, v in sens.dominant(3))))
     wc_idx = _nearest(alphas, five if wc_alphas is None else _check_alphas(wc_alphas, "analyze_design"))
     unweight = {"p": 1.0 / np.abs(_freqresp(weights.W_p, w_wc)[:, 0, 0]),
                 "u1": 1.0 / np.abs(_freqresp(weights.W_u, w_wc)[:, 0, 0])}
@@ -925,6 +935,12 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
         w_vs = 2 * np.pi * np.logspace(0, np.log10(200.0), 800)
         sensing = virtual_sensing(G_sys, K, weights.W_r, w_vs)
     summary = _summary(stab, perf, sensing, omega.size, alphas[wc_idx])
+    summary["mu_sensitivity"] = {
+        "alpha": float(comb.alphas[k_c]),
+        "frequency_hz": float(comb.critical_frequency[k_c] / (2 * np.pi)),
+        # percent decrease of the margin per percent wider range, largest first
+        "percent": dict(sens.dominant(len(sens.percent))),
+    }
     figures = {}
     if out_dir is not None:
         from .robust_figures import write_robust_figures
