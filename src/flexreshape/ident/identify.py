@@ -145,7 +145,7 @@ def _pow2_at_most(n: int) -> int:
 
 def estimate_experiment(
     recording: Recording, *, nperseg: int | None = None, output: int = 0, phases=None,
-    lpm_band_hz=None, lpm_degree: int = 4, lpm_stride: int = 4, lpm_length: int | None = None,
+    lpm_band_hz=None, lpm_degree: int = 4, lpm_stride: int | None = None, lpm_length: int | None = None,
 ) -> ExperimentSpectra:
     """Noise PSD, per-input H1 FRFs and LPM FRFs of one identification experiment (paper items 1-3, eqs. 1-2).
 
@@ -164,8 +164,12 @@ def estimate_experiment(
     lpm_band_hz : (float, float), optional
         Band of the Local Polynomial Method estimates on the DFT of each whole actuator phase
         (:func:`~flexreshape.ident.local_polynomial.frf_local_polynomial`); None skips them.
-    lpm_degree, lpm_stride : int
-        Local polynomial degree and bin stride of the LPM estimates.
+    lpm_degree : int
+        Local polynomial degree of the LPM estimates.
+    lpm_stride : int, optional
+        LPM estimates at every ``lpm_stride``-th DFT bin. Default: record length // 2^19 (at least
+        1), i.e. the frequency grid of a 2^19-sample record (the Welch grid of the paper's schedule,
+        0.0038 Hz at 2 kHz), or every bin of a shorter record.
     lpm_length : int, optional
         Samples of each actuator phase used by the LPM (its first ``lpm_length``; default the
         shortest actuator phase of the recording): records of one length share the DFT grid, so
@@ -209,10 +213,11 @@ def estimate_experiment(
                 f"estimate_experiment: lpm_length must be in 8..{min(ph.stop - ph.start for ph in act.values())} "
                 f"(the shortest actuator phase), got {lpm_length!r}"
             )
+        stride = max(1, n_lpm // DEFAULT_NPERSEG) if lpm_stride is None else lpm_stride
         lpm = tuple(
             frf_local_polynomial(recording.u[act[j].start : act[j].start + n_lpm, j],
                                  y[act[j].start : act[j].start + n_lpm], fs,
-                                 band_hz=lpm_band_hz, degree=lpm_degree, stride=lpm_stride)
+                                 band_hz=lpm_band_hz, degree=lpm_degree, stride=stride)
             for j in range(recording.u.shape[1])
         )
     noise = None
@@ -526,7 +531,7 @@ def identify(
     target_nrmse: float = 98.0,
     estimator: str = "lpm",
     lpm_degree: int = 4,
-    lpm_stride: int = 4,
+    lpm_stride: int | None = None,
 ) -> Identification:
     """Run the identification of paper §2.2.1 (items 1-4) on a set of experiments.
 
@@ -563,9 +568,10 @@ def identify(
         mode with 13 bins per half-power bandwidth the largest error inside that bandwidth is
         0.8 % with R = 4 and 2.9 % with the customary R = 2 (noise-free record; the polynomial
         cannot follow the resonance over the window), at twice the (small) cost.
-    lpm_stride : int
-        LPM estimates at every ``lpm_stride``-th DFT bin (default 4: the Welch grid's density on
-        records four times the window; the fit costs what it cost on the Welch grid).
+    lpm_stride : int, optional
+        LPM estimates at every ``lpm_stride``-th DFT bin. Default: record length // 2^19, at least 1
+        (4 on the paper's 2^21-sample phases: the density of the paper's Welch grid, so that the fit
+        costs what it cost on H1; every bin of shorter records, whose bins are already coarser).
 
     Returns
     -------
