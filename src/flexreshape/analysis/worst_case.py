@@ -31,6 +31,7 @@ _N_CANDIDATES = 6  # frequencies whose lower bound is optimised with the frequen
 _N_STARTS = 3  # starts of that optimisation per candidate
 _SCREEN_ITERS = 8
 _RS_CHECK = 6  # frequencies with a robust-stability lower bound before the sweep
+_N_THOROUGH = 2  # of them with real-eigenvalue searches
 _PEAK_ITERS = 300
 _REFINE_ITERS = 60
 _NEAR = 1.2  # BFGS on gamma(x) only from scalings this close to the target
@@ -223,6 +224,10 @@ class _PerformanceSweep:
         self.polished.add(k0)
         for step in range(1, n):
             for k in (k0 - step, k0 + step):
+                if not np.isfinite(self.peak):
+                    # No scaling proves robust stability at some point: the bound is infinite
+                    # whatever the others give (the caller looks for a destabilising perturbation).
+                    return self
                 if 0 <= k < n and self.gam[k] > self.target():
                     self.refine(k, self.target())
         self.polish()
@@ -372,10 +377,11 @@ def worst_case_gain(usys, omega=None, *, seed=0):
         return _unbounded(omega_arr, Mj, nominal, *unstable)
 
     screen, deltas, (g_lo, w_c, d_c) = _lower_bounds(ga, Mj, omega_arr, st_unc, solver, nz, nw, seed)
-    if not np.isfinite(g_lo):
-        unstable = _destabilising(rs_solver, Mj, np.argsort(-screen)[:_RS_CHECK], nz, nw)
-        if unstable is not None:
-            return _unbounded(omega_arr, Mj, nominal, *unstable)
+    # Near a destabilising perturbation the gain grows without bound, so the largest gains found
+    # point at the frequencies where robust stability is lost (if it is).
+    unstable = _destabilising(rs_solver, Mj, np.argsort(-screen)[:_RS_CHECK], nz, nw)
+    if unstable is not None:
+        return _unbounded(omega_arr, Mj, nominal, *unstable)
     lower = screen.copy()
     if M.nstates and not np.any(omega_arr == w_c):
         # The critical frequency joins the grid (sorted: the sweep refines outwards from it).
@@ -395,7 +401,7 @@ def worst_case_gain(usys, omega=None, *, seed=0):
     sweep.run(pos)
     bad = np.flatnonzero(~np.isfinite(sweep.gam))
     if bad.size:
-        unstable = _destabilising(rs_solver, Mj, bad[:_RS_CHECK], nz, nw, quick=False)
+        unstable = _destabilising(rs_solver, Mj, bad[:_RS_CHECK], nz, nw, _RS_CHECK)
         if unstable is not None:
             return _unbounded(omega_arr, Mj, nominal, *unstable)
     cert = [sweep.certified(k) for k in range(len(sweep.stack))]
@@ -499,12 +505,18 @@ def _certify_intervals(usys, sweep, real_data, nz, nw, omega_arr, upper, scal, l
     return intervals, full, upper, scal, omega_arr, lower, deltas, nominal
 
 
-def _destabilising(rs_solver, Mj, idx, nz, nw, quick=True):
-    """(k, mu_lower, delta) of the first frequency in idx with a verified mu lower bound >= 1."""
-    for k in idx:
-        lo, d = rs_solver.lower(Mj[int(k)][:nz, :nw], quick=quick)
-        if lo < 1.0 and quick:
-            lo, d = rs_solver.lower(Mj[int(k)][:nz, :nw], quick=False, search_starts=0)
+def _destabilising(rs_solver, Mj, idx, nz, nw, n_thorough=_N_THOROUGH):
+    """(k, mu_lower, delta) of the first frequency in idx with a verified mu lower bound >= 1.
+
+    Quick power iterations everywhere, then at the first ``n_thorough`` frequencies the real-
+    eigenvalue searches (with a random start): on the real-dominated structures of the pipeline the
+    power iteration alone can stay far below mu (0.2 against 3.87 measured on M(alpha = 1)).
+    """
+    for rank, k in enumerate(idx):
+        M11 = Mj[int(k)][:nz, :nw]
+        lo, d = rs_solver.lower(M11, quick=True)
+        if lo < 1.0 and rank < n_thorough:
+            lo, d = rs_solver.lower(M11, quick=False)
         if lo >= 1.0:
             return int(k), lo, d
     return None
