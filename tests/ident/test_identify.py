@@ -71,7 +71,23 @@ def test_identify_fits_the_lpm_estimates_and_keeps_the_welch_ones(identification
 
 
 def test_identify_and_estimate_experiment_reject_bad_estimator_settings(recordings):
-    with pytest.raises(ValueError, match="identify: estimator must be 'lpm' or 'welch', got 'h2'"):
+    with pytest.raises(ValueError, match="identify: estimator must be 'auto', 'lpm' or 'welch', got 'h2'"):
         identify(recordings, estimator="h2")
     with pytest.raises(ValueError, match="estimate_experiment: lpm_length must be in 8.."):
         estimate_experiment(recordings[0], lpm_band_hz=(5.0, 160.0), lpm_length=10**9)
+
+
+def test_identify_falls_back_to_welch_when_the_records_cannot_resolve_a_mode():
+    # A 0.05 %-damped mode (half-power bandwidth 10 mHz) from 2^15-sample phases (61 mHz bins):
+    # no local polynomial over 11 bins follows it, so "auto" fits the Welch estimates; the
+    # known plant's exact response decides nothing here, the resolution test does.
+    from flexreshape.ident import ModalPlant, paper_schedule
+
+    plant = ModalPlant(f_hz=[10.0, 40.0], zeta=[5e-4, 0.01], gains=np.array([[1e-5, 1e-5], [1e-6, -1e-6]]))
+    sched = paper_schedule(0.5, length_scale=1 / 64, n_pause=2**12, rng=0)
+    rng = np.random.default_rng(0)
+    recs = [Recording(u, (plant.simulate(u) + 1e-9 * rng.standard_normal(u.shape[0]))[:, None], 2000.0)
+            for u in sched.u]
+    idn = identify(recs, n_poles=8, order=4, strictly_proper=True)
+    assert idn.estimator == "welch"
+    assert identify(recs, n_poles=8, order=4, strictly_proper=True, estimator="lpm").estimator == "lpm"

@@ -137,6 +137,7 @@ def test_twin_lpm_estimate_is_unbiased_at_the_first_mode_where_welch_is_not(twin
     # Reference: the twin's own sampled plant. Welch's 2^19 Hann window is wider in frequency than
     # the 0.048 %-damped first bending mode; the LPM on the whole 2^21-sample phase is not.
     tb, idn, _ = twin_run
+    assert idn.estimator == "lpm"  # the full records resolve the mode: no fall-back to Welch
     f1 = _truth_modes_hz(tb, 11.0)[0]
     for j in range(2):
         lpm = pooled_estimate(idn.frfs(j))

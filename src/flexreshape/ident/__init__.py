@@ -4,7 +4,7 @@ From recordings to the uncertain experimental model G_exp of paper §2.2.1 (eqs.
 
     >>> from flexreshape.ident import paper_schedule, identify, additive_weights   # doctest: +SKIP
     >>> sched = paper_schedule(0.5, rng=0)             # inputs of the three experiments
-    >>> idn = identify(recordings)                     # FRFs, W_n, G_yu in modal form
+    >>> idn = identify(recordings)                     # LPM + Welch FRFs, W_n, G_yu in modal form
     >>> G_exp = experimental_model(idn.plant.modal,
     ...     additive_weights([idn.frfs(0), idn.frfs(1)], idn.plant.system),
     ...     multiplicative_weights(2)).G_exp
@@ -36,6 +36,13 @@ from .identify import (
     stack_frfs,
 )
 from .io import Recording, load_recording, save_recording
+from .local_polynomial import (
+    LocalPolynomialEstimate,
+    frf_local_polynomial,
+    frf_std,
+    pool_local_polynomial,
+    pooled_estimate,
+)
 from .modal import ModalForm, aggregate_channels, balanced_reduction, modal_form
 from .spectral import (
     FrequencyResponseEstimate,
@@ -65,6 +72,7 @@ __all__ = [
     "ExperimentSpectra", "Identification", "PlantFit", "coherence_weight", "estimate_experiment",
     "fit_plant", "identify", "noise_weight", "split_phases", "stack_frfs",
     "Recording", "load_recording", "save_recording",
+    "LocalPolynomialEstimate", "frf_local_polynomial", "frf_std", "pool_local_polynomial", "pooled_estimate",
     "ModalForm", "aggregate_channels", "balanced_reduction", "modal_form",
     "FrequencyResponseEstimate", "Spectrum", "amplitude_spectral_density", "csd", "cumulative_rms",
     "frf_h1", "frf_random_error", "pooled_frf", "psd",

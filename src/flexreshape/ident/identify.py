@@ -1,10 +1,12 @@
 """The open-loop identification chain of paper §2.2.1: recordings -> FRFs -> G_yu in modal form.
 
 Steps (paper items 1-4): split each experiment into its noise-only and single-actuator phases; Welch
-estimates of the noise PSD (eq. 1) and of each channel's H1 FRF and coherence (eq. 2); the noise weight
-W_n bounding the largest noise ASD of all experiments; a vector fit per channel on the FRFs of all
-experiments, weighted by coherence; aggregation into the 1 x n_u system, balanced reduction, and the
-modal form (eq. 3).
+estimates of the noise PSD (eq. 1) and of each channel's H1 FRF and coherence (eq. 2, Fig. 3); the
+noise weight W_n bounding the largest noise ASD of all experiments; the leakage-free Local
+Polynomial Method estimate of each channel on the DFT of each whole actuator phase (the twin's first
+bending mode is narrower than the paper's Welch window resolves), pooled over the experiments; a
+vector fit per channel to it, weighted by its inverse standard deviation; aggregation into the
+1 x n_u system, balanced reduction, and the modal form (eq. 3).
 """
 
 from __future__ import annotations
@@ -529,9 +531,10 @@ def identify(
     weighting: str = "auto",
     strictly_proper: bool = False,
     target_nrmse: float = 98.0,
-    estimator: str = "lpm",
+    estimator: str = "auto",
     lpm_degree: int = 4,
     lpm_stride: int | None = None,
+    lpm_min_bins: int = 2,
 ) -> Identification:
     """Run the identification of paper §2.2.1 (items 1-4) on a set of experiments.
 
@@ -557,12 +560,17 @@ def identify(
         Fit G_yu with D = 0 (see :func:`fit_plant`).
     target_nrmse : float
         NRMSE per channel (%) that ``order="auto"`` keeps (see :func:`fit_plant`).
-    estimator : {"lpm", "welch"}
-        FRF estimate the plant is fitted to. "lpm" (default): the Local Polynomial Method on the
+    estimator : {"auto", "lpm", "welch"}
+        FRF estimate the plant is fitted to. "lpm": the Local Polynomial Method on the
         DFT of each whole actuator phase (leakage-free; resolves modes narrower than the Welch
         window, such as the twin's 0.05 %-damped first bending mode, which H1 with the paper's
         2^19 Hann window underestimates by 12-18 %). "welch": the paper's H1 estimates. The Welch
         estimates and coherence are computed either way (Fig. 3, :meth:`Identification.welch_frfs`).
+        "auto" (default): "lpm", unless the model fitted to it has a pole in the fit band whose
+        half-power bandwidth spans fewer than ``lpm_min_bins`` DFT bins of the actuator phases (the
+        records are too short to resolve it; e.g. the pipeline's quick mode, 2^17 samples, 15 mHz
+        bins against the twin's 9.8 mHz bandwidth): then "welch". ``Identification.estimator`` says
+        which was used.
     lpm_degree : int
         Local polynomial degree R of the LPM (window 2R + 3 bins). Default 4: on a 0.05 %-damped
         mode with 13 bins per half-power bandwidth the largest error inside that bandwidth is
@@ -572,6 +580,8 @@ def identify(
         LPM estimates at every ``lpm_stride``-th DFT bin. Default: record length // 2^19, at least 1
         (4 on the paper's 2^21-sample phases: the density of the paper's Welch grid, so that the fit
         costs what it cost on H1; every bin of shorter records, whose bins are already coarser).
+    lpm_min_bins : int
+        Resolution test of ``estimator="auto"`` (default 2 bins; 0 never falls back).
 
     Returns
     -------
@@ -597,10 +607,13 @@ def identify(
         raise ValueError(f"identify: recordings have different sampling rates {[r.fs_hz for r in recs]}")
     if len({r.u.shape[1] for r in recs}) != 1:
         raise ValueError("identify: recordings have different numbers of inputs")
-    if estimator not in ("lpm", "welch"):
-        raise ValueError(f"identify: estimator must be 'lpm' or 'welch', got {estimator!r}")
+    if estimator not in ("auto", "lpm", "welch"):
+        raise ValueError(f"identify: estimator must be 'auto', 'lpm' or 'welch', got {estimator!r}")
+    if int(lpm_min_bins) != lpm_min_bins or lpm_min_bins < 0:
+        raise ValueError(f"identify: lpm_min_bins must be a non-negative integer, got {lpm_min_bins!r}")
     lpm_kw = {}
-    if estimator == "lpm":
+    n_lpm = 0
+    if estimator in ("auto", "lpm"):
         # One record length for every experiment and input: the LPM estimates share a DFT grid.
         n_lpm = min(ph.stop - ph.start for r in recs for ph in split_phases(r.u) if ph.kind == "actuator")
         lpm_kw = dict(lpm_band_hz=fit_band_hz, lpm_degree=lpm_degree, lpm_stride=lpm_stride, lpm_length=n_lpm)
@@ -611,9 +624,28 @@ def identify(
     else:
         wn, fn, an = None, np.zeros(0), np.zeros(0)
     n_u = recs[0].u.shape[1]
-    fitted = [[s.lpm[j] if estimator == "lpm" else s.frf[j] for s in spectra] for j in range(n_u)]
-    plant = fit_plant(
-        fitted, band_hz=fit_band_hz, n_poles=n_poles, order=order,
-        weighting=weighting, strictly_proper=strictly_proper, target_nrmse=target_nrmse,
-    )
-    return Identification(spectra, wn, fn, an, plant, estimator)
+
+    def fit(kind):
+        est = [[s.lpm[j] if kind == "lpm" else s.frf[j] for s in spectra] for j in range(n_u)]
+        return fit_plant(est, band_hz=fit_band_hz, n_poles=n_poles, order=order, weighting=weighting,
+                         strictly_proper=strictly_proper, target_nrmse=target_nrmse)
+
+    used = "welch" if estimator == "welch" else "lpm"
+    plant = fit(used)
+    if estimator == "auto" and _narrowest_bandwidth_bins(plant.system, fit_band_hz, recs[0].fs_hz / n_lpm) < lpm_min_bins:
+        # A fitted resonance narrower than lpm_min_bins DFT bins: the records are too short for the
+        # LPM's local polynomials to follow it (their per-bin error and variance there are large,
+        # and so is the additive weight fitted to them); the Welch estimate smooths it instead.
+        used = "welch"
+        plant = fit(used)
+    return Identification(spectra, wn, fn, an, plant, used)
+
+
+def _narrowest_bandwidth_bins(system, band_hz, bin_hz: float) -> float:
+    """Smallest half-power bandwidth 2 |Re lambda| / (2 pi) of the poles inside band_hz, in DFT bins."""
+    lam = np.linalg.eigvals(np.asarray(system.A))
+    f = np.abs(lam) / (2 * np.pi)
+    lam = lam[(lam.imag > 0) & (f >= band_hz[0]) & (f <= band_hz[1])]
+    if lam.size == 0:
+        return np.inf
+    return float(np.min(2 * np.abs(lam.real) / (2 * np.pi)) / bin_hz)
