@@ -9,9 +9,9 @@
    number of starts (minimax).
 2. Order-0 gammas on COMPleib problems beside the published values, per method.
 3. The evaluation speed-up (``paths``): the same start, the same iterations, once with the old code
-   path (``minimal=False, warm_start=False``: every plant as given, one ``AB13DD`` call per plant
-   and evaluation) and once with the default (numerically minimal plants, certified warm-started
-   max), on the design problem of ``flexreshape.design`` built from the synthetic plate of
+   path (``minimal=False, warm_start=False``, the defaults: every plant as given, one ``AB13DD``
+   call per plant and evaluation) and once with ``minimal=True, warm_start=True`` (numerically
+   minimal plants, certified warm-started max), on the design problem of ``flexreshape.design`` built from the synthetic plate of
    ``tests/design`` (5 grid alphas + 4 stability-only alphas, as the pipeline's design stage) and
    on the plate family of 1. Reported: the time ratio old/new and the gamma ratio new/old.
 
@@ -220,8 +220,10 @@ def paper_size(starts=3, seed=0, max_iter=150, init_scale=0.1, methods=("bfgs",)
     return d
 
 
-# Published order-0 values: Apkarian & Noll, "Nonsmooth H-inf synthesis", IEEE TAC 51 (2006), and
-# Burke, Henrion, Lewis & Overton, "HIFOO", IFAC ROCOND 2006 (COMPleib, Leibfritz 2004).
+# Order-0 values quoted (from memory, UNVERIFIED: the printed tables could not be retrieved, see
+# docs/synthesis.md "Reference values") as those of Apkarian & Noll, "Nonsmooth H-inf synthesis",
+# IEEE TAC 51 (2006), and Burke, Henrion, Lewis & Overton, "HIFOO", IFAC ROCOND 2006 (COMPleib,
+# Leibfritz 2004).
 PUBLISHED = {"AC2": 0.1115, "AC4": 0.9355, "AC6": 4.114, "AC8": 2.005, "AC15": 15.22,
              "HE1": 0.1539, "HE3": 0.8061, "REA1": 0.8699, "DIS1": 4.193}
 
@@ -276,7 +278,7 @@ def _design_plants():
 def paths(max_iter=60):
     """Old evaluation path against the default, same start and iterations (module docstring, 3)."""
     print(f"evaluation paths, one start, {max_iter} iterations each (old: minimal=False, "
-          f"warm_start=False; new: the defaults):")
+          f"warm_start=False, the defaults; new: minimal=True, warm_start=True):")
     print("  problem               plants x states (minimal)  gamma old   gamma new   ratio new/old"
           "  time old s  time new s  speed-up")
     from flexreshape.synthesis.realization import minimal_realization
@@ -287,7 +289,8 @@ def paths(max_iter=60):
                                                  ("plate family", (plate, plate_alphas, 1, 2))):
         sizes = [minimal_realization(P, 1e-7).plant.nstates for P in plants]
         out = {}
-        for label, opts in (("old", dict(minimal=False, warm_start=False)), ("new", {})):
+        for label, opts in (("old", dict(minimal=False, warm_start=False)),
+                            ("new", dict(minimal=True, warm_start=True))):
             t0 = time.perf_counter()
             d = hinfstruct(plants, nmeas, ncon, 6, structure={"A": "tridiagonal"}, lpv=alphas,
                            starts=1, seed=0, max_iter=max_iter, init_scale=0.1, **opts)

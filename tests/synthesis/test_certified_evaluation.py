@@ -123,7 +123,7 @@ def test_hinfstruct_on_a_non_minimal_plant_matches_the_minimal_one():
     P = random_plant(0, n=4)
     Pbig = _with_hidden_states(P, np.random.default_rng(3), 2, 2)
     ref = hinfstruct(P, 1, 1, 2, starts=2, seed=0, minimal=False, warm_start=False)
-    got = hinfstruct(Pbig, 1, 1, 2, starts=2, seed=0)
+    got = hinfstruct(Pbig, 1, 1, 2, starts=2, seed=0, minimal=True, warm_start=True)
     assert got.gamma == pytest.approx(ref.gamma, rel=5e-3)
     # the returned gamma is recomputed on the plant as given (its hidden states included)
     cl = Pbig.lft(got.controller, nu=1, ny=1)
@@ -156,7 +156,7 @@ def test_certified_objective_matches_the_ab13dd_objective_value_and_gradient():
     tun = AffineLPV.make(2, 1, 1)
     aug = [augment(P, 1, 1, 2) for P in plants]
     ref = MultiModelObjective(aug, tun, alphas, warm_start=False)
-    fast = MultiModelObjective(aug, tun, alphas)
+    fast = MultiModelObjective(aug, tun, alphas, warm_start=True)
     rng = np.random.default_rng(5)
     theta = np.zeros(tun.n_params)
     theta[:tun.K0.n_params] = tun.K0.theta_from(      # A_K0 = -I, small B_K0, C_K0: stable

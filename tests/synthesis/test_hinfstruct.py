@@ -76,8 +76,12 @@ def test_full_order_reaches_optimum_where_hinfsyn_controller_falls_short():
 # nonsmooth methods: Apkarian & Noll, "Nonsmooth H-inf synthesis", IEEE TAC 51 (2006) 71-86 (table of
 # COMPleib results) and Burke, Henrion, Lewis & Overton, "HIFOO", IFAC ROCOND 2006. CAUTION: these
 # four digits were written from memory; the table text could not be retrieved with the search tools
-# of this project (searched 2026-12-12: the papers' pages are indexed only by their first page), so
-# they are unverified against the printed tables. The vendored .mat files are byte-identical to
+# of this project (searched 2026-12-12, twice: copies of Apkarian & Noll 2006 (scribd), of Gahinet &
+# Apkarian, "Frequency-domain tuning of fixed-structure control systems" (its hinfstruct-vs-HIFOO
+# benchmark) and of "H-inf controller design on the COMPLIB problems with the Robust Control
+# Toolbox for Matlab" exist in the index, but only their opening paragraphs are readable, not the
+# tables; find_string on the numbers finds no control text), so they are unverified against the
+# printed tables. The vendored .mat files are byte-identical to
 # /work/shared/benchmarks/compleib. The tolerance admits the 4-digit rounding and the spread between
 # codes (local optima).
 PUBLISHED_SOF = {"AC2": 0.1115, "AC4": 0.9355, "HE1": 0.1539, "AC15": 15.22}

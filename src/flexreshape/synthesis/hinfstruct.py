@@ -300,7 +300,7 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
                tol: float = 1e-7, max_iter: int = 300, ftol: float = 1e-6,
                sampling: bool = False, stability_margin: float = 1e-7,
                frequency_scale: float | None = None, method: str = "hybrid",
-               minimal: bool = True, warm_start: bool = True, verbose: bool = False, callback: Callable | None = None) -> StructuredDesign:
+               minimal: bool = False, warm_start: bool = False, verbose: bool = False, callback: Callable | None = None) -> StructuredDesign:
     """Structured (and affine LPV) multi-model H-infinity synthesis by nonsmooth optimisation.
 
     Minimises ``max_i ||F_l(P_i, K(alpha_i))||_inf`` over the free controller entries (paper
@@ -359,7 +359,7 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
         remaining iterations (at least 20). The stabilisation phase always uses BFGS on the
         spectral abscissa.
     minimal : bool
-        Optimise on a numerically minimal realisation of each plant
+        (Default off, see below.) Optimise on a numerically minimal realisation of each plant
         (:func:`~flexreshape.synthesis.realization.minimal_realization`: states whose Hankel
         singular values are at the rounding level are removed; model-matching interconnections
         carry many). The closed-loop transfer functions are the same to working precision and
@@ -371,6 +371,10 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
         the other plants by one Hamiltonian test each
         (:func:`~flexreshape.synthesis.certified.certified_max`; ``AB13DD`` where a test is
         ambiguous). ``False``: one ``AB13DD`` call per plant.
+        Both options change only rounding-level details of the objective, yet a nonsmooth BFGS
+        trajectory depends on them (a start perturbed by ``1e-12`` ends about 1 % apart after 300
+        iterations), so they are off by default to keep existing results reproducible; together
+        they make each iteration 3-5x cheaper on the design problem (``docs/synthesis.md``).
     verbose : bool
         Print progress (one line per 20 iterations and per start).
     callback : callable, optional

@@ -81,7 +81,7 @@ class MultiModelObjective:
     """
 
     def __init__(self, plants, tunable, alphas=None, *, stability_margin=1e-7, tol=1e-7,
-                 active_tol=0.0, warm_start=True):
+                 active_tol=0.0, warm_start=False):
         self.plants = list(plants)
         self.tunable = tunable
         self.alphas = None if alphas is None else np.asarray(alphas, dtype=float)
