@@ -12,7 +12,6 @@ from flexreshape.analysis.mu import MuSolver
 from flexreshape.analysis.mu_intervals import from_nu, prepare_realisation, to_nu
 from flexreshape.analysis.mu_structure import parse_blk
 from flexreshape.analysis.robust import (
-    INTERVAL_INFLATION,
     _check_nominal_stable,
     _check_omega,
     _cover,
@@ -27,6 +26,10 @@ __all__ = ["WorstCaseGain", "worst_case_gain"]
 _GAP = 1e-2  # first test level of the D-G solver: (1 + _GAP) * best lower bound
 _MARGIN = 1e-2  # points other than the peak are refined to 1 % below the running peak
 _MAX_ROUNDS = 30
+# Level of the interval certificate: gamma* = (1 + _INFLATION) max gamma_k. Larger than robust_stability's
+# 0.1 %: near a sharp resonance cluster the bound is nearly flat over many grid cells, and a gap point
+# only has to be certified below gamma* (measured on M(alpha = -1): 38 gap points at 0.1 %).
+_INFLATION = 5e-3
 _N_CANDIDATES = 6  # frequencies whose lower bound is optimised with the frequency free
 _N_STARTS = 3  # starts of that optimisation per candidate
 _SCREEN_ITERS = 8
@@ -37,6 +40,7 @@ _REFINE_ITERS = 60
 _NEAR = 1.2  # BFGS on gamma(x) only from scalings this close to the target
 _SOLVE_ITERS = 400
 _LEVEL_STEPS = 6
+_POLISH_TOL = 5e-3
 
 
 @dataclass(frozen=True)
@@ -193,7 +197,7 @@ class _PerformanceSweep:
     def peak_solve(self, k):
         """Tight bound at k: the mu test at (1 + _GAP) x the lower bound (raised by 5 % while it fails),
         then BFGS on gamma(x) from the passing scalings."""
-        level = max(self.level, (1.0 + _GAP) * self.floor)
+        level = max(self.level, (1.0 + 2.0 * _GAP) * self.floor)
         g, x = self._solve(k, level, self.x[k])
         for _ in range(_LEVEL_STEPS):
             if g <= level:
@@ -209,9 +213,13 @@ class _PerformanceSweep:
         self.peak = max(self.peak, self.gam[k])
 
     def polish(self, n_max=3):
+        """Tight bound at the maximum when it is a point that was only refined and lies more than
+        _POLISH_TOL above the tight bounds found so far."""
         for _ in range(n_max):
             k = int(np.argmax(self.gam))
-            if k in self.polished or not np.isfinite(self.gam[k]):
+            tight = max((self.gam[j] for j in self.polished), default=0.0)
+            if (k in self.polished or not np.isfinite(self.gam[k])
+                    or self.gam[k] <= (1.0 + _POLISH_TOL) * tight):
                 break
             self.polished.add(k)
             self.peak_solve(k)
@@ -409,16 +417,17 @@ def worst_case_gain(usys, omega=None, *, seed=0):
     scal = [c[1] for c in cert]
 
     full = M.nstates == 0
-    intervals = []
+    intervals, gstar = [], np.inf
     if M.nstates and np.all(np.isfinite(upper)):
-        intervals, full, upper, scal, omega_arr, lower, deltas, nominal = _certify_intervals(
+        intervals, full, gstar, upper, scal, omega_arr, lower, deltas, nominal = _certify_intervals(
             usys, sweep, (A, B, C, D, dt), nz, nw, omega_arr, upper, scal, lower, deltas, nominal)
     order = np.argsort(omega_arr)
     omega_arr, upper, lower, nominal = omega_arr[order], upper[order], lower[order], nominal[order]
     deltas = [deltas[i] for i in order]
     kc = int(np.argmax(lower))
     gamma_l = lower[kc]
-    gamma_u = (1 + INTERVAL_INFLATION) * upper.max() if (full and M.nstates) else upper.max()
+    # With the interval certificate, the level it was proven at (>= every gamma_k).
+    gamma_u = max(gstar, upper.max()) if (full and M.nstates) else upper.max()
     delta = deltas[kc]
     # Verification on the uncertain system itself (it should match the ascent's value).
     F = np.asarray(usys.evaluate([omega_arr[kc]], delta))[0] if M.nstates else None
@@ -443,7 +452,7 @@ def worst_case_gain(usys, omega=None, *, seed=0):
 
 def _certify_intervals(usys, sweep, real_data, nz, nw, omega_arr, upper, scal, lower, deltas,
                        nominal):
-    """Hamiltonian interval certificate at gamma* = (1 + INTERVAL_INFLATION) max gamma_k."""
+    """Hamiltonian interval certificate at gamma* = (1 + _INFLATION) max gamma_k."""
     A, B, C, D, dt = real_data
     ny = C.shape[0] - nz
     intervals, full = [], False
@@ -460,7 +469,7 @@ def _certify_intervals(usys, sweep, real_data, nz, nw, omega_arr, upper, scal, l
             out.append(Mg)
         return out
 
-    gstar = (1 + INTERVAL_INFLATION) * upper.max()
+    gstar = (1 + _INFLATION) * upper.max()
     real = realisation(gstar)
     ok = [k for k in range(upper.size) if scal[k] is not None]
     intervals = _cover(real, dt, omega_arr[ok], upper[ok], [scal[k] for k in ok], 1.0,
@@ -476,7 +485,7 @@ def _certify_intervals(usys, sweep, real_data, nz, nw, omega_arr, upper, scal, l
         level = upper.max()
         idx = []
         for nu_k, w, Mk in zip(new_nu, new_w, Mn, strict=True):
-            k = sweep.add(nu_k, Mk, level * (1.0 - 0.5 * INTERVAL_INFLATION))
+            k = sweep.add(nu_k, Mk, level * (1.0 + 0.5 * _INFLATION))
             g_k, s_k = sweep.certified(k)
             idx.append(k)
             omega_arr = np.append(omega_arr, w)
@@ -486,15 +495,16 @@ def _certify_intervals(usys, sweep, real_data, nz, nw, omega_arr, upper, scal, l
             deltas.append(None)
         if not np.all(np.isfinite(upper)):
             break
-        if upper.max() > level:
+        if upper.max() > (1.0 + 0.5 * _INFLATION) * level:
             # A gap point raised the peak: it gets the tight bound of the peak, then every interval is
             # certified again at the new level.
             k = int(np.argmax(upper))
-            if k not in sweep.polished:
+            tight = max((sweep.gam[j] for j in sweep.polished), default=0.0)
+            if k not in sweep.polished and upper[k] > (1.0 + _POLISH_TOL) * tight:
                 sweep.polished.add(k)
                 sweep.peak_solve(k)
                 upper[k], scal[k] = sweep.certified(k)
-            gstar = (1 + INTERVAL_INFLATION) * upper.max()
+            gstar = (1 + _INFLATION) * upper.max()
             real = realisation(gstar)
             ok = [k for k in range(upper.size) if scal[k] is not None]
             intervals = _cover(real, dt, omega_arr[ok], upper[ok], [scal[k] for k in ok], 1.0,
@@ -502,7 +512,7 @@ def _certify_intervals(usys, sweep, real_data, nz, nw, omega_arr, upper, scal, l
         else:
             intervals += _cover(real, dt, omega_arr[idx], upper[idx], [scal[k] for k in idx], 1.0,
                                 scaled(idx, gstar))
-    return intervals, full, upper, scal, omega_arr, lower, deltas, nominal
+    return intervals, full, gstar, upper, scal, omega_arr, lower, deltas, nominal
 
 
 def _destabilising(rs_solver, Mj, idx, nz, nw, n_thorough=_N_THOROUGH):
