@@ -66,9 +66,9 @@ def pipeline_cases(run_dir):
     return chans, w_wc
 
 
-def _report(tag, t, r):
+def _report(tag, t, cpu, r):
     ratio = r.upper / r.lower if np.isfinite(r.upper) and r.lower > 0 else float("nan")
-    return (f"{tag}: {t:7.1f} s, bounds [{r.lower:.5g}, {r.upper:.5g}] (upper/lower {ratio:.4f}), "
+    return (f"{tag}: {t:7.1f} s wall, {cpu:7.1f} s CPU, bounds [{r.lower:.5g}, {r.upper:.5g}] (upper/lower {ratio:.4f}), "
             f"fully certified {r.fully_certified}, critical {r.critical_frequency:.4f} rad/s, "
             f"{r.omega.size} points")
 
@@ -90,19 +90,21 @@ def main():
     total = 0.0
     for i, (ch, e, a) in enumerate(CASES):
         C = scale_uncertainty(chans[(ch, a)], e)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = worst_case_gain(C, w_wc)
-        t = time.perf_counter() - t0
-        total += t
-        print(_report(f"[{ch:2s} eps {e:g} alpha {a:+g}] new", t, r), flush=True)
+        t, cpu = time.perf_counter() - t0, time.process_time() - c0
+        total += cpu
+        print(_report(f"[{ch:2s} eps {e:g} alpha {a:+g}] new", t, cpu, r), flush=True)
         if old is not None and i < n_old:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r_old = old(C, w_wc)
-            t_old = time.perf_counter() - t0
-            print(_report(f"[{ch:2s} eps {e:g} alpha {a:+g}] old", t_old, r_old), flush=True)
-            print(f"  speed-up {t_old / t:.1f}x; new lower / old lower {r.lower / r_old.lower:.4f}, "
-                  f"new upper / old upper {r.upper / r_old.upper:.4f}", flush=True)
-    print(f"eight cases: {total:.1f} s in total (target <= 8 s per case on an idle core)")
+            t_old, cpu_old = time.perf_counter() - t0, time.process_time() - c0
+            print(_report(f"[{ch:2s} eps {e:g} alpha {a:+g}] old", t_old, cpu_old, r_old), flush=True)
+            print(f"  speed-up (CPU) {cpu_old / cpu:.1f}x; new lower / old lower "
+                  f"{r.lower / r_old.lower:.4f}, new upper / old upper {r.upper / r_old.upper:.4f}",
+                  flush=True)
+    # With one BLAS thread the CPU time is what an idle core would take.
+    print(f"eight cases: {total:.1f} s CPU in total (target <= 8 s per case on an idle core)")
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
 
 

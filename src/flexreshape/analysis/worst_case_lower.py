@@ -29,7 +29,6 @@ from scipy.optimize import minimize
 __all__ = ["GainAscent"]
 
 _ASCENT_ITERS = 60
-_CLIMB_ITERS = 6
 
 
 class GainAscent:
@@ -205,40 +204,6 @@ class GainAscent:
                 else:
                     out[rs.start, cs.start] = 1.0
         return out
-
-    def climb(self, Mk, delta0, iters=_CLIMB_ITERS):
-        """A few projected steepest-ascent steps at fixed frequency (cheap screening of a grid).
-
-        Scalar structures only (else :meth:`ascend`); the step grows by 1.5 after a success and
-        shrinks by 0.3 after a failure. Returns (gain, delta).
-        """
-        if not self.diagonal:
-            g, _, d = self.ascend(0.0, delta0, None, iters, Mk=Mk)
-            return g, d
-        q, th, _ = self.start(delta0)
-        g, vec = self._gain_diag(Mk, self._diag_values(q, th))
-        if vec is None:
-            return g, delta0
-        step = 0.5
-        for _ in range(iters):
-            gq, gt = self._grad_diag(th, vec[0], vec[1])
-            # Components pushing a real parameter out of [-1, 1] are dropped (projected gradient).
-            gq = np.where(((q >= 1.0) & (gq > 0)) | ((q <= -1.0) & (gq < 0)), 0.0, gq)
-            nrm = np.sqrt(gq @ gq + gt @ gt)
-            if not nrm > 0:
-                break
-            for _ in range(6):
-                qn = np.clip(q + step * gq / nrm, -1.0, 1.0)
-                thn = th + step * gt / nrm
-                gn, vn = self._gain_diag(Mk, self._diag_values(qn, thn))
-                if vn is not None and gn > g:
-                    q, th, g, vec = qn, thn, gn, vn
-                    step *= 1.5
-                    break
-                step *= 0.3
-            else:
-                break
-        return g, self.delta(q, th, [None] * len(self.blocks))
 
     def ascend(self, w0, delta0, w_range=None, iters=_ASCENT_ITERS, Mk=None):
         """Local maximum of the gain from (w0, delta0); w stays in ``w_range`` (None: fixed).
