@@ -169,11 +169,11 @@ def write_summary(ctx: Context, status: dict) -> dict:
 
 def default_config(*, quick=False, seed=0) -> dict:
     """The configuration of the stages: record lengths, seed, G_exp order, input amplitude (V)."""
-    # Full mode: the automatic order (20 states on the twin), which keeps the 45 Hz torsion mode
-    # that the paper's order 14 loses in the balanced reduction; without it the design's mu peak
-    # was 65.6 at that mode (docs/status.md). The quick mode's short records keep order 14.
-    return {"quick": bool(quick), "seed": int(seed), "gexp_order": 14 if quick else "auto",
-            "ident_rms_v": 0.05}
+    # The paper's order 14 in both modes. With the leakage-free LPM estimate (session 3) order 14
+    # keeps the 45 Hz torsion mode and fits 99.3 / 98.4 % (docs/ident.md); with the Welch estimate
+    # it had lost that mode to pole pairs fitting the window bias of the first peak, and the
+    # session-2 full run used the automatic order instead.
+    return {"quick": bool(quick), "seed": int(seed), "gexp_order": 14, "ident_rms_v": 0.05}
 
 
 def load_results(ctx: Context) -> dict:

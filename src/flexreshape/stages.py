@@ -194,7 +194,8 @@ def _designed_controller(ctx: Context):
 
 
 def design_stage(ctx: Context) -> dict:
-    from .design import design_controller, write_design_artifacts
+    from .design import design_controller, modal_initial, write_design_artifacts
+    from .synthesis import LPVStateSpace
 
     G_exp, G_yu, ref, weights = _design_inputs(ctx)
     quick = ctx.config["quick"]
@@ -210,6 +211,13 @@ def design_stage(ctx: Context) -> dict:
         # values alone the loop at alpha = 0.1 came out unstable, so the loops halfway between
         # them are kept stable as well (their performance is not tuned)
         opts["stability_alphas"] = (-0.75, -0.25, 0.25, 0.75)
+        # Start: a stable tridiagonal K0 with its poles at the modes that H(alpha) moves (K1 = 0),
+        # on the full alpha grid. On the LPM-identified G_exp of order 14 (seed 0) it reached
+        # gamma 1.56, where the width continuation from K = 0 ended at 8.1 and eight random starts
+        # at 4.1 (docs/design.md).
+        ny, nu = G_exp.shape
+        opts["initial"] = LPVStateSpace(*modal_initial(ref, 6, ny, nu, damping=0.3,
+                                                       rng=ctx.config["seed"]))
     ctx.log(f"    reference model with {ref.repetitions} alpha repetitions; tuning K(alpha) "
             f"({'quick' if quick else 'full'} settings)")
     def say(msg):
@@ -218,13 +226,16 @@ def design_stage(ctx: Context) -> dict:
     fallback = None
     try:
         des = design_controller(G_exp, ref, weights, seed=ctx.config["seed"], progress=say, **opts)
-    except RuntimeError as exc:
-        # the alpha continuation can stall (hinfstruct needs a stabilising start at every step);
-        # a direct start from K = 0, which the stable plant makes stabilising, always runs
+    except (RuntimeError, ValueError) as exc:
+        # the alpha continuation can stall, and a modal start may not stabilise every plant
+        # (hinfstruct needs a stabilising start); a direct start from K = 0, which the stable plant
+        # makes stabilising, always runs
+        if isinstance(exc, ValueError) and "does not stabilise" not in str(exc):
+            raise
         fallback = str(exc)
         ctx.log(f"    {exc}\n    retrying with a direct start from K = 0 on the full alpha grid")
         des = design_controller(G_exp, ref, weights, seed=ctx.config["seed"], progress=say,
-                                **{**opts, "continuation": ()})
+                                **{**opts, "continuation": (), "initial": None})
     res = write_design_artifacts(ctx.out, G_yu, ref, weights, des)
     res["summary"]["design_continuation_failure"] = fallback
     res["summary"]["nominally_unstable_alphas"] = _unstable_alphas(G_exp, ref, weights, des.controller,

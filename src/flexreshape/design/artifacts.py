@@ -86,6 +86,9 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         "tustin_loop_rel_error_200hz": disc.loop_check.max_rel_error,
         "tustin_controller_rel_error_200hz": disc.controller_check.max_rel_error,
         "design_time_s": design.elapsed_s,
+        # robust-stability channels (R1): D-scaled norms of the complex-uncertainty loops at the
+        # real-parameter extremes that entered the design; below 1 proves those cases stable
+        "robust_channels": [dict(r) for r in design.robust_channels],
         "paper": {"gamma": 0.989, "controller_order": 6, "reference_repetitions": 6},
     }
     return {"summary": _plain(summary), "artifacts": [str(p) for p in arts]}

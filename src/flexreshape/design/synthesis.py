@@ -26,6 +26,7 @@ import slycot
 
 from flexreshape.analysis import hinf_norm
 from flexreshape.synthesis import LPVStateSpace, StructuredDesign, hinfstruct
+from flexreshape.uncertain import UncertainSystem
 
 from .plant import generalized_plant
 from .weights import DesignWeights
@@ -65,6 +66,11 @@ class ReshapingDesign:
     continuation : tuple of (float, float)
         ``(scale, gamma)`` of each continuation step (empty without continuation).
     elapsed_s : float
+    robust_channels : tuple of dict
+        The robust-stability channels of the last round (``robust_alphas``): ``alpha``, the real
+        block values, ``scaled_norm`` (``||D T_zw D^-1||_inf`` of the complex blocks with the final
+        controller; below 1 proves stability for every complex Delta at those real values) and
+        ``d``. Empty without them.
     """
 
     controller: LPVStateSpace
@@ -78,6 +84,7 @@ class ReshapingDesign:
     structured: StructuredDesign
     continuation: tuple
     elapsed_s: float
+    robust_channels: tuple = ()
 
 
 def _balanced(P: control.StateSpace) -> control.StateSpace:
@@ -234,6 +241,8 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                       continuation=(0.1, 0.25, 0.4, 0.55, 0.7, 0.85), step_iter: int = 150,
                       growth: float = 1.5, lower_bound_runs: int = 3,
                       stability_alphas: Sequence[float] = (), stability_weight: float = 0.2,
+                      robust_alphas: Sequence[float] = (), robust_level: float = 0.9,
+                      robust_rounds: int = 2, robust_iter: int = 150, robust_max: int = 6,
                       verbose: bool = False, progress=None, **hinfstruct_options) -> ReshapingDesign:
     """Tune the structured LPV controller K(alpha) of eq. (23) on the multi-model problem (27).
 
@@ -279,6 +288,17 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         eq. 27 hold at the frozen grid values only, and an affine K(alpha) tuned on a few of them
         can lose stability in between).
     stability_weight : float in (0, 1]
+    robust_alphas : sequence of float in [-1, 1]
+        Alphas of the robust-stability phase (requirement R1, :mod:`.robust_channels`): after the
+        performance design, each real block of ``G_exp`` is set to the ends of its range in turn,
+        the D-scaled complex-uncertainty channel of the controller is computed there, and the
+        (alpha, real values) whose scaled norm reaches ``robust_level`` join the multi-model
+        problem as channel plants (at most ``robust_max``, growing over ``robust_rounds`` rounds
+        of ``robust_iter`` iterations each, D refitted every round). Their outputs are scaled by
+        ``gamma_nominal / robust_level``, so that they weigh like the performance at the level the
+        performance design reached. Empty (default): no robust phase.
+    robust_level : float in (0, 1]
+    robust_rounds, robust_iter, robust_max : int
     verbose : bool
     progress : callable(str), optional
         Receives a line per continuation step and every 25 optimiser iterations (the pipeline
@@ -320,6 +340,15 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         raise ValueError(f"{who}: stability_alphas must be values in [-1, 1], got {stability_alphas!r}")
     if not (np.isscalar(stability_weight) and 0 < stability_weight <= 1):
         raise ValueError(f"{who}: stability_weight must lie in (0, 1], got {stability_weight!r}")
+    r_alphas = np.asarray(robust_alphas, dtype=float).ravel()
+    if not np.all(np.isfinite(r_alphas)) or np.any(np.abs(r_alphas) > 1.0):
+        raise ValueError(f"{who}: robust_alphas must be values in [-1, 1], got {robust_alphas!r}")
+    if r_alphas.size:
+        if not (np.isscalar(robust_level) and 0 < robust_level <= 1):
+            raise ValueError(f"{who}: robust_level must lie in (0, 1], got {robust_level!r}")
+        if not isinstance(G_exp, UncertainSystem) or not any(b.kind in ("complex", "full")
+                                                             for b in G_exp.blocks):
+            raise ValueError(f"{who}: robust_alphas needs a G_exp with complex uncertainty blocks")
 
     def build(scale):
         plants, plant_alpha, groups, sizes = [], [], [], None
@@ -397,7 +426,12 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
             done = h
     else:
         res = tune(1.0, initial, max_iter, starts)
-    plants, _, groups, (nmeas, ncon) = build(1.0)
+    plants, plant_alpha, groups, (nmeas, ncon) = build(1.0)
+    robust = ()
+    if len(robust_alphas):
+        res, robust = _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, ncon,
+                                    order, rng, robust_alphas, robust_level, robust_rounds,
+                                    robust_iter, robust_max, say, verbose, hinfstruct_options)
     per_alpha = np.array([np.max(res.gammas[g]) for g in groups])
     lb = np.full(grid.size, np.nan)
     reported = np.full(grid.size, np.nan)
@@ -418,7 +452,61 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
     # gamma over the design grid (the stability-only plants carry scaled norms)
     return ReshapingDesign(res.controller, float(np.max(per_alpha)), grid, per_alpha, lb, reported,
                            float(epsilon), int(n_samples), res, tuple(path),
-                           time.perf_counter() - t0)
+                           time.perf_counter() - t0, robust)
+
+
+def _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, ncon, order, rng,
+                  robust_alphas, level, rounds, n_iter, n_max, say, verbose, options):
+    """Rounds of screening, D fitting and re-tuning with complex-channel plants (R1)."""
+    from .robust_channels import (
+        channel_loop,
+        complex_channel,
+        d_scaling,
+        pad_channels,
+        screen_real_samples,
+    )
+
+    r_alphas = np.asarray(robust_alphas, dtype=float).ravel()
+    gamma_nom = float(res.gamma)
+    scale = gamma_nom / level
+    chosen, records = [], ()
+    for rnd in range(int(rounds)):
+        K = res.controller
+        found = screen_real_samples(G_exp, reference, weights, K, r_alphas, level=level,
+                                    nmeas=nmeas, ncon=ncon)
+        known = [(a, tuple(sorted(v.items()))) for a, v in chosen]
+        new = [(a, v) for g, a, v in found if (a, tuple(sorted(v.items()))) not in known
+               and np.isfinite(g)]
+        chosen += new[:max(0, n_max - len(chosen))]
+        say(f"robust round {rnd + 1}: {len(found)} real extremes at or above {level:g} "
+            f"(worst {found[0][0]:.4g} at alpha {found[0][1]:+g}, {found[0][2]})" if found else
+            f"robust round {rnd + 1}: every real extreme below {level:g}")
+        if not found or not chosen:
+            break
+        channels = [complex_channel(G_exp, reference, weights, a, v) for a, v in chosen]
+        n_w, n_z = channels[0].n_w, channels[0].n_z
+        n_dist = plants[0].ninputs - ncon
+        n_perf = plants[0].noutputs - nmeas
+        padded = [pad_channels(P, n_w, n_z, n_dist, n_perf, nmeas, ncon) for P in plants]
+        extra, ds = [], []
+        for ch in channels:
+            T = channel_loop(ch, K.at(ch.alpha), nmeas, ncon)
+            d, _, _ = d_scaling(T, ch.w_sizes, ch.z_sizes)
+            ds.append(d)
+            extra.append(_balanced(pad_channels(None, n_w, n_z, n_dist, n_perf, nmeas, ncon,
+                                                channel=ch, d=d, scale=scale)))
+        say(f"  {len(extra)} channel plants (outputs x {scale:.4g}); re-tuning from the current K")
+        res = hinfstruct(padded + extra, nmeas, ncon, order, structure={"A": "tridiagonal"},
+                         lpv=list(plant_alpha) + [ch.alpha for ch in channels], starts=1, seed=rng,
+                         initial=K, max_iter=int(n_iter), verbose=verbose, **options)
+        records = tuple(
+            {"alpha": ch.alpha, "real_values": dict(ch.real_values),
+             "scaled_norm": float(res.gammas[len(padded) + k] / scale), "d": [float(x) for x in d]}
+            for k, (ch, d) in enumerate(zip(channels, ds, strict=True)))
+        norms = ", ".join(f"{r['scaled_norm']:.3g}" for r in records)
+        say(f"  gamma {res.gamma:.5g}; scaled channel norms {norms}")
+    return res, records
+
 
 
 def _worst_norm(plants, alphas, K: LPVStateSpace, nmeas, ncon) -> float:

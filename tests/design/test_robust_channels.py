@@ -1,0 +1,122 @@
+"""Robust-stability channels of the design (requirement R1) against mu and closed forms."""
+
+import control
+import numpy as np
+import pytest
+
+from flexreshape.analysis import hinf_norm, robust_stability
+from flexreshape.design.robust_channels import (
+    channel_loop,
+    complex_channel,
+    d_scaling,
+    pad_channels,
+    scaled,
+    screen_real_samples,
+)
+from flexreshape.design.robustness import design_closed_loop, subset_system
+from flexreshape.synthesis import LPVStateSpace
+
+
+def _controller():
+    a = 2 * np.pi * 30.0
+    K0 = control.ss([[-a]], [[1.0]], [[2.0 * a], [-1.5 * a]], [[0.0], [0.0]])
+    K1 = control.ss([[0.0]], [[0.0]], [[0.6 * a], [0.4 * a]], [[0.0], [0.0]])
+    return LPVStateSpace(K0, K1)
+
+
+def test_d_scaling_reaches_the_closed_form_of_an_antidiagonal_loop():
+    # T = [[0, a], [b, 0]] over two complex scalars: mu = inf_D sigma(D T D^-1) = sqrt(|a b|),
+    # while the unscaled norm is max(|a|, |b|)
+    a, b = 8.0, 0.5
+    T = control.ss([[-1.0]], [[0.0, 0.0]], [[0.0], [0.0]], [[0.0, a], [b, 0.0]])
+    d, scaled, unscaled = d_scaling(T)
+    assert unscaled == pytest.approx(8.0, rel=1e-6)
+    assert scaled == pytest.approx(np.sqrt(a * b), rel=1e-4)
+    assert d[1] / d[0] == pytest.approx(np.sqrt(a / b), rel=1e-3)
+
+
+def test_scaled_channel_norm_bounds_mu_at_the_fixed_real_values(small):
+    # small gain with D: mu over the complex blocks (at the fixed real values) <= ||D T D^-1||
+    K = _controller()
+    alpha, values = 0.0, {"im1": 1.0}
+    ch = complex_channel(small["G_exp"], small["H"], small["W"], alpha, values)
+    assert set(ch.block_names) == {"add", "mul"} and ch.n_w == 3
+    T = channel_loop(ch, K.at(alpha), 1, 2)
+    _, scaled, unscaled = d_scaling(T, ch.w_sizes, ch.z_sizes)
+    M = design_closed_loop(small["G_exp"], small["H"], small["W"], K, alpha)
+    real = {b.name: (b.element.value(values.get(b.name, 0.0)) if b.name in values else b.element.nominal)
+            for b in M.blocks if b.kind == "real"}
+    Mc = M.substitute(real)
+    rs = robust_stability(Mc, np.linspace(1.0, 2000.0, 400), certify_intervals=False)
+    assert rs.mu_lower_peak <= scaled * (1 + 1e-6) <= unscaled * (1 + 1e-6)
+    # the complex channel of the loop is the w -> z part of the analysed closed loop M
+    Mw = subset_system(M, ("add", "mul")).substitute(real)
+    assert Mw.nw == ch.n_w
+
+
+def test_padded_plants_keep_their_closed_loop_norms(small):
+    K = _controller().at(0.5)
+    from flexreshape.design.plant import generalized_plant
+    P = generalized_plant(small["G_exp"], small["H"], small["W"], alpha=0.5, epsilon=0.0).nominal()
+    n_dist, n_perf = P.ninputs - 2, P.noutputs - 1
+    ch = complex_channel(small["G_exp"], small["H"], small["W"], 0.5, {"re1": -1.0})
+    Pp = pad_channels(P, ch.n_w, ch.n_z, n_dist, n_perf, 1, 2)
+    ref = hinf_norm(P.lft(K, nu=2, ny=1))[0]
+    assert hinf_norm(Pp.lft(K, nu=2, ny=1))[0] == pytest.approx(ref, rel=1e-6)
+    d = np.array([1.0, 3.0])
+    Pc = pad_channels(None, ch.n_w, ch.n_z, n_dist, n_perf, 1, 2, channel=ch, d=d, scale=2.0)
+    Ts = scaled(channel_loop(ch, K, 1, 2), d, ch.w_sizes, ch.z_sizes)
+    assert hinf_norm(Pc.lft(K, nu=2, ny=1))[0] == pytest.approx(2.0 * hinf_norm(Ts)[0], rel=1e-6)
+
+
+def test_screening_lists_extremes_above_the_level_largest_first(small):
+    found = screen_real_samples(small["G_exp"], small["H"], small["W"], _controller(), [0.0], level=0.0,
+                                nmeas=1, ncon=2)
+    reals = [b.name for b in small["G_exp"].blocks if b.kind == "real"]
+    assert len(found) == 2 * len(reals)
+    norms = [g for g, _, _ in found]
+    assert norms == sorted(norms, reverse=True)
+
+
+def test_complex_channel_rejects_bad_input(small):
+    with pytest.raises(ValueError, match="complex_channel: real_values names 'nope'"):
+        complex_channel(small["G_exp"], small["H"], small["W"], 0.0, {"nope": 0.5})
+    with pytest.raises(ValueError, match=r"complex_channel: real_values\['im1'\] must lie in \[-1, 1\]"):
+        complex_channel(small["G_exp"], small["H"], small["W"], 0.0, {"im1": 2.0})
+    with pytest.raises(TypeError, match="complex_channel: G_exp must be an UncertainSystem"):
+        complex_channel(np.eye(2), small["H"], small["W"], 0.0)
+
+
+def test_robust_phase_reports_channel_norms_that_bound_mu(small):
+    from flexreshape.design import design_controller
+
+    d = design_controller(small["G_exp"], small["H"], small["W"], alphas=(-1.0, 0.0, 1.0), n_samples=0,
+                          max_iter=30, step_iter=15, continuation=(0.5,), lower_bound="none", seed=0,
+                          robust_alphas=(0.0, 1.0), robust_level=0.05, robust_rounds=1,
+                          robust_iter=20, robust_max=2)
+    assert 1 <= len(d.robust_channels) <= 2
+    for rec in d.robust_channels:
+        ch = complex_channel(small["G_exp"], small["H"], small["W"], rec["alpha"], rec["real_values"])
+        T = channel_loop(ch, d.controller.at(rec["alpha"]), 1, 2)
+        # the reported number is the final controller's scaled norm with the recorded D ...
+        got = hinf_norm(scaled(T, rec["d"], ch.w_sizes, ch.z_sizes))[0]
+        assert rec["scaled_norm"] == pytest.approx(got, rel=1e-4)
+        # ... and, as any D-scaled small-gain bound, it bounds mu of the complex blocks from above
+        M = design_closed_loop(small["G_exp"], small["H"], small["W"], d.controller, rec["alpha"])
+        real = {b.name: (b.element.value(rec["real_values"][b.name]) if b.name in rec["real_values"]
+                         else b.element.nominal) for b in M.blocks if b.kind == "real"}
+        rs = robust_stability(M.substitute(real), np.linspace(1.0, 2000.0, 300), certify_intervals=False)
+        assert rs.mu_lower_peak <= rec["scaled_norm"] * (1 + 1e-6)
+
+
+def test_robust_phase_rejects_bad_arguments(small):
+    from flexreshape.design import design_controller
+
+    args = (small["G_exp"], small["H"], small["W"])
+    kw = dict(alphas=(0.0,), n_samples=0, max_iter=2, continuation=(), lower_bound="none")
+    with pytest.raises(ValueError, match=r"design_controller: robust_alphas must be values in \[-1, 1\]"):
+        design_controller(*args, robust_alphas=(2.0,), **kw)
+    with pytest.raises(ValueError, match=r"design_controller: robust_level must lie in \(0, 1\]"):
+        design_controller(*args, robust_alphas=(0.0,), robust_level=0.0, **kw)
+    with pytest.raises(ValueError, match="design_controller: robust_alphas needs a G_exp"):
+        design_controller(small["G"], small["H"], small["W"], robust_alphas=(0.0,), **kw)
