@@ -114,7 +114,11 @@ def _scalar_align(st):
         prod = w.conj() * a
         c = np.bincount(block_of, prod.real, nb) + 1j * np.bincount(block_of, prod.imag, nb)
         mag = np.abs(c)
-        q = np.where(mag > 0, np.conj(c) / np.where(mag > 0, mag, 1.0), 1.0)
+        # a diverging power iterate can make c overflow: its phase is then taken as 1; every lower
+        # bound is verified on its perturbation afterwards, so this can only make it less tight
+        with np.errstate(over="ignore", invalid="ignore"):
+            q = np.where(mag > 0, np.conj(c) / np.where(mag > 0, mag, 1.0), 1.0)
+        q = np.where(np.isfinite(q), q, 1.0)
         q = np.where(is_real, np.where(c.real >= 0, 1.0, -1.0), q)
         return q[block_of]
 
