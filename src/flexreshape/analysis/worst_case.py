@@ -41,6 +41,8 @@ _NEAR = 1.2  # BFGS on gamma(x) only from scalings this close to the target
 _SOLVE_ITERS = 400
 _LEVEL_STEPS = 6
 _POLISH_TOL = 5e-3
+_N_POLISH = 6
+_N_UPPER_LOWER = 3  # largest upper bounds that get a lower-bound ascent too
 
 
 @dataclass(frozen=True)
@@ -50,17 +52,21 @@ class WorstCaseGain:
     Attributes
     ----------
     lower : float
-        sigma_max(F_u(M(j w_c), delta)), evaluated on the perturbed system (a verified lower bound).
+        sigma_max(F_u(M(j w_c), delta)), evaluated on the perturbed system (a verified lower bound);
+        ``np.inf`` when ``delta`` destabilises the loop (det(I - M11(j w_c) delta) = 0).
     upper : float
         Certified upper bound (robust-performance mu test at every grid frequency; ``np.inf`` when
         robust stability could not be shown).
     critical_frequency : float
         w_c (rad/s).
     delta : ndarray (nw, nz)
-        Admissible worst-case perturbation at w_c (blocks within their unit bounds).
+        Admissible worst-case (or destabilising) perturbation at w_c (blocks within their unit
+        bounds).
     omega, lower_per_freq, upper_per_freq : ndarray
-        The grid and per-frequency bounds (``upper_per_freq`` is certified; it is tightened by
-        bisection only at frequencies that could hold the peak, elsewhere it is the first test level).
+        The grid (with w_c and the points added to close interval gaps) and per-frequency bounds.
+        ``upper_per_freq`` is certified; it is tight (skewed-mu D-G bound) only at the frequencies
+        that could hold the peak, elsewhere only below 1 % under the peak. ``lower_per_freq`` is
+        0 at the added points.
     nominal_gain : float
         max over the grid of sigma_max(M22(j w)).
     certified_intervals : ndarray (k, 2)
@@ -179,6 +185,12 @@ class _PerformanceSweep:
             if g_s < g:
                 g, x = g_s, x_s
         self.gam[k], self.x[k] = g, x
+        if np.isfinite(g) and 0 < self.peak and g > (1.0 + _POLISH_TOL) * self.peak:
+            # The point would raise the peak, and with it the target of every later point: it gets
+            # the tight bound first (otherwise one loose bound loosens the whole sweep).
+            self.polished.add(k)
+            self.peak_solve(k)
+            g = self.gam[k]
         self.peak = max(self.peak, g) if np.isfinite(g) else np.inf
 
     def _solve(self, k, level, x0):
@@ -212,7 +224,7 @@ class _PerformanceSweep:
             self.gam[k], self.x[k] = g, x
         self.peak = max(self.peak, self.gam[k])
 
-    def polish(self, n_max=3):
+    def polish(self, n_max=_N_POLISH):
         """Tight bound at the maximum when it is a point that was only refined and lies more than
         _POLISH_TOL above the tight bounds found so far."""
         for _ in range(n_max):
@@ -407,6 +419,18 @@ def worst_case_gain(usys, omega=None, *, seed=0):
                               (1 + _GAP) * max(g_lo, 1e-300))
     sweep.floor = g_lo
     sweep.run(pos)
+    # Where the upper bound peaks the gain may be larger than where the screening found its best:
+    # a long ascent there too, from the perturbations of the point and of its grid neighbours.
+    for k in np.argsort(-sweep.gam)[:_N_UPPER_LOWER]:
+        k = int(k)
+        if not np.isfinite(sweep.gam[k]) or k >= omega_arr.size:
+            continue
+        for j in sorted({max(k - 1, 0), k, min(k + 1, omega_arr.size - 1)}):
+            if deltas[j] is None:
+                continue
+            g, _, d = ga.ascend(float(omega_arr[k]), deltas[j], None, Mk=Mj[k])
+            if g > lower[k]:
+                lower[k], deltas[k] = g, d
     bad = np.flatnonzero(~np.isfinite(sweep.gam))
     if bad.size:
         unstable = _destabilising(rs_solver, Mj, bad[:_RS_CHECK], nz, nw, _RS_CHECK)
