@@ -38,11 +38,12 @@ from flexreshape.synthesis import hinfstruct
 # benchmark copy when it sits beside the repository (as here and in CI), else skipped.
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "benchmarks" / "compleib"
 
-# problem -> (log10 r_min, log10 r_max) of the grid box; every COMPleib problem with nu * ny = 2 and
-# at most 9 states whose order-0 problem hinfstruct solves (NN1 and NN5 have their infimum at
-# gains beyond 1e7 or none in reach; the CM problems have 20-240 states)
+# problem -> (log10 r_min, log10 r_max) of the grid box. Every COMPleib problem with nu * ny = 2 and
+# at most 9 states except NN1, which has no reliable reference: its norm keeps falling at gains
+# beyond 1e7, where it changes by 10 % under relative changes of K of 1e-9 and AB13DD, control's
+# linfnorm and hinf_norm disagree by 0.5 % (at |K| = 4e8); the CM problems have 20-240 states.
 BOXES = {"AC4": (-3.0, 3.0), "AC7": (-3.0, 3.0), "AC17": (-3.0, 3.0), "HE1": (-2.0, 8.0),
-         "NN17": (-3.0, 3.0)}
+         "NN5": (-3.0, 3.0), "NN17": (-3.0, 3.0)}
 N_THETA, N_RADIUS, N_POLISH = 360, 61, 6
 
 
@@ -114,27 +115,31 @@ def global_reference(m, box, n_theta=N_THETA, n_radius=N_RADIUS, n_polish=N_POLI
 
 
 def high_gain_limit_norm(m, t):
-    """Limit of ||F_l(P, r d)||_inf as r -> inf along d = (cos t, sin t), for ny = 1, D21 = 0.
+    """Limit of ||F_l(P, r K1)||_inf as r -> inf, K1 = (cos t, sin t) shaped nu x ny; D21 = 0.
 
-    With u = r d y the closed loop is singularly perturbed: ``y' = r (C B d) y + ...`` is a fast
-    mode, stable iff ``C B d < 0``, and the slow system lives on ``C x = 0`` with the effort
-    ``v = r y = -(C B d)^-1 C (A x + B1 w)`` (from ``C x' = 0``). In a basis ``N`` of ``ker C``:
-    ``xi' = N' Pi (A N xi + B1 w)``, ``Pi = I - B d C / (C B d)``,
-    ``z = (C1 - D12 d C A / (C B d)) N xi + (D11 - D12 d C B1 / (C B d)) w``; its norm (AB13DD)
-    is the limit, +inf where the fast or the slow part is unstable. (Tikhonov's theorem; the
-    transfer is ``P11 - P12 d P21 / (P22 d)``, the ``r -> inf`` limit of the LFT.)
+    With nu * ny = 2 the gain is rank one, ``K1 = e f'`` (``e = K1, f = 1`` if ny = 1; ``e = 1,
+    f = K1'`` if nu = 1), so ``u = e v`` with the scalar ``v = r f' y``. With ``b = B e``,
+    ``c = f' C`` the closed loop is singularly perturbed: ``(c x)' = r (c b) (c x) + ...`` is a
+    fast mode, stable iff ``c b < 0``, and the slow system lives on ``c x = 0`` with the effort
+    ``v = -(c b)^-1 c (A x + B1 w)`` (from ``(c x)' = 0``). In an orthonormal basis ``N`` of
+    ``ker c``: ``xi' = N' Pi (A N xi + B1 w)``, ``Pi = I - b c / (c b)``,
+    ``z = (C1 - D12 e c A / (c b)) N xi + (D11 - D12 e c B1 / (c b)) w``; its norm (AB13DD) is
+    the limit, +inf where the fast or the slow part is unstable (Tikhonov's theorem; the transfer
+    is ``P11 - P12 e (f' P21) / (f' P22 e)``, the ``r -> inf`` limit of the LFT).
     """
     A, B1, B, C1, C, D11, D12, D21 = m
-    assert C.shape[0] == 1 and not D21.any()
-    d = np.array([[np.cos(t)], [np.sin(t)]])
-    b = B @ d
-    cb = (C @ b).item()
+    nu, ny = B.shape[1], C.shape[0]
+    assert nu * ny == 2 and not D21.any()
+    k1 = np.array([np.cos(t), np.sin(t)])
+    e, f = (k1[:, None], np.ones((1, 1))) if ny == 1 else (np.ones((1, 1)), k1[:, None])
+    b, c = B @ e, f.T @ C
+    cb = (c @ b).item()
     if cb >= 0:
         return np.inf
-    N = scipy.linalg.null_space(C)
-    Pi = np.eye(A.shape[0]) - b @ C / cb
+    N = scipy.linalg.null_space(c)
+    Pi = np.eye(A.shape[0]) - b @ c / cb
     As, Bs = N.T @ Pi @ A @ N, N.T @ Pi @ B1
-    Cs, Ds = C1 @ N - D12 @ d @ (C @ A @ N) / cb, D11 - D12 @ d @ (C @ B1) / cb
+    Cs, Ds = C1 @ N - D12 @ e @ (c @ A @ N) / cb, D11 - D12 @ e @ (c @ B1) / cb
     if np.linalg.eigvals(As).real.max() >= 0:
         return np.inf
     n = As.shape[0]
@@ -190,7 +195,7 @@ def test_he1_infimum_is_the_high_gain_limit_and_is_not_attained(references):
     g_inf, t = high_gain_infimum(m)
     assert ref.log10_radius > BOXES["HE1"][1] - 0.1
     assert ref.gamma >= g_inf * (1 - 1e-9)            # no finite gain in the box beats the limit
-    d = np.array([[np.cos(t)], [np.sin(t)]])
+    d = np.array([np.cos(t), np.sin(t)]).reshape(m[2].shape[1], m[4].shape[0])
     ray = [closed_loop_norm(m, 10.0 ** s * d) for s in (3, 5, 7, 9)]
     assert np.all(np.diff(ray) < 0)
     assert ray[-1] == pytest.approx(g_inf, rel=1e-8)
