@@ -16,6 +16,7 @@ Usage: ``python -m benchmarks wcgain``.
 
 import os
 import subprocess
+import sys
 import time
 import types
 from pathlib import Path
@@ -37,6 +38,7 @@ def _old_worst_case_gain():
     except (OSError, subprocess.CalledProcessError):
         return None
     mod = types.ModuleType("worst_case_bisection")
+    sys.modules[mod.__name__] = mod  # dataclasses look their module up there
     exec(compile(src, "worst_case_bisection.py", "exec"), mod.__dict__)  # noqa: S102
     return mod.worst_case_gain
 
