@@ -4,14 +4,15 @@ The reference needs no publication: for ``nu * ny = 2`` the static gain ``K`` li
 so the global minimum of ``||F_l(P, K)||_inf`` over stabilising ``K`` is found by a dense grid
 over that plane, polished by Nelder-Mead. The grid is log-polar, ``K = r (cos t, sin t)``: every
 direction ``t`` and radii ``r`` over many decades, because the minimisers of these problems lie
-at gains from 0.3 (AC4) to 4e4 (HE1). Each grid point's closed loop is formed here from the
+at gains from 0.3 (AC4) to 43 (NN5), and HE1 has none: its infimum is the limit as ``|K| -> inf``,
+computed separately (``high_gain_limit_norm``). Each grid point's closed loop is formed here from the
 plant matrices (not by ``flexreshape.synthesis.closed_loop``), its stability by its eigenvalues
 (unstable points count as ``+inf``: the objective is restricted to stabilising gains) and its
 norm by SLICOT ``AB13DD``; the polished optimum is recomputed by
 ``flexreshape.analysis.hinf_norm`` (Bruinsma-Steinbuch level sets, a second implementation).
 
 The box is justified by its boundary, checked in the test: the optimum must be interior (its
-radius inside the grid's radius range) and no point of the outer ring may be below it. The inner
+radius inside the grid's radius range) and the outer ring's minimum must exceed it by 0.5 %. The inner
 disc ``r < r_min`` holds gains within ``r_min`` of ``K = 0``: for open-loop unstable plants they
 do not stabilise (the inner ring is all unstable), for AC17 (stable) its norm there is 30.7.
 
