@@ -218,11 +218,8 @@ def design_stage(ctx: Context) -> dict:
         ny, nu = G_exp.shape
         opts["initial"] = LPVStateSpace(*modal_initial(ref, 6, ny, nu, damping=0.3,
                                                        rng=ctx.config["seed"]))
-        # Requirement R1 (robust stability) as D-scaled complex-uncertainty channels at the
-        # real-parameter extremes (design/robust_channels.py), one round at the upper alphas: on
-        # the seed-0 run it took the mu peak at alpha = 1 from 3.34 (near DC, additive) to 1.47
-        # for gamma 1.56 -> 1.94 (docs/design.md)
-        opts.update(robust_alphas=(0.5, 1.0), robust_rounds=1, robust_iter=150)
+        # The robust-stability channels (design_controller's robust_alphas) stay off: in the full
+        # run they took the mu peak from 3.34 to 2.14 but gamma from 1.56 to 4.02 (docs/design.md)
     ctx.log(f"    reference model with {ref.repetitions} alpha repetitions; tuning K(alpha) "
             f"({'quick' if quick else 'full'} settings)")
     def say(msg):

@@ -35,8 +35,8 @@ from synthesis_plants import COMPLEIB
 from flexreshape.analysis import hinf_norm
 from flexreshape.synthesis import hinfstruct
 
-# AC4 and HE1 are vendored in data/compleib; the others are read from the project's shared
-# benchmark copy when it sits beside the repository (as here and in CI), else skipped.
+# The six problems are vendored in data/compleib; the project's shared benchmark copy beside the
+# repository is the fallback for others.
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "benchmarks" / "compleib"
 
 # problem -> (log10 r_min, log10 r_max) of the grid box. Every COMPleib problem with nu * ny = 2 and
