@@ -213,8 +213,10 @@ def design_stage(ctx: Context) -> dict:
         opts["stability_alphas"] = (-0.75, -0.25, 0.25, 0.75)
         # Start: a stable tridiagonal K0 with its poles at the modes that H(alpha) moves (K1 = 0),
         # on the full alpha grid. On the LPM-identified G_exp of order 14 (seed 0) it reached
-        # gamma 1.56, where the width continuation from K = 0 ended at 8.1 and eight random starts
-        # at 4.1 (docs/design.md).
+        # gamma 1.56 after 300 iterations, where the width continuation from K = 0 ended at 8.1 and
+        # eight random starts at 4.1. 600 iterations reach 1.435 (mu peak 3.34 -> 1.52, coil RMS at
+        # alpha = 1 within the limit) but that controller's sampled loop at alpha = -1 is unstable
+        # (spectral radius 1.0011) and diverged on the twin, so the run keeps 300 (docs/design.md).
         ny, nu = G_exp.shape
         opts["initial"] = LPVStateSpace(*modal_initial(ref, 6, ny, nu, damping=0.3,
                                                        rng=ctx.config["seed"]))
