@@ -109,6 +109,15 @@ def test_design_artifacts_are_written_with_a_consistent_summary(small, small_des
     assert max(abs(v) for v in s["bode_integral_rad_s"].values()) < 1e-4
     loaded = load_controller_json(tmp_path / "controller.json")
     assert loaded.discrete.A0.shape == (4, 4)
+    # the exact eq. (24) loop's spectral radius equals python-control's Tustin of each frozen K
+    # closed around the ZOH plant (u = -K y)
+    import control
+    rad = s["discrete_spectral_radius"]
+    Gd = control.c2d(control.ss(small["G"]), 5e-4, "zoh")
+    for a, r in zip(rad["alphas"], rad["exact"], strict=True):
+        Kd = control.c2d(small_design.controller.at(a), 5e-4, "tustin")
+        ref = np.max(np.abs(np.linalg.eigvals(control.feedback(Gd, Kd, sign=-1).A)))
+        assert r == pytest.approx(ref, abs=1e-9)
 
 
 def test_modal_initial_is_tridiagonal_stable_with_poles_at_the_moved_modes(plate):

@@ -11,6 +11,8 @@ from pathlib import Path
 import control
 import numpy as np
 
+from flexreshape.runtime import TustinExactController, check_closed_loop
+
 from .discrete import discretise_design, write_design_controller
 from .figures import figure11_reference, figure12_controller, figure13_sensitivity
 from .limits import bode_sensitivity_integral, loop_sensitivity
@@ -66,6 +68,10 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
                              design.controller, gamma=design.gamma),
     ]
     disc = discretise_design(design.controller, G_yu, dt=dt)
+    # the exact eq. (24) controller (what the validation runs) against the affine fit that
+    # controller.json stores: the fit's error can destabilise a loop the exact one keeps stable
+    exact = check_closed_loop(G_yu, design.controller,
+                              TustinExactController(design.controller, dt=dt), sign=-1)
     arts.append(write_design_controller(out / "controller.json", disc,
                                         metadata={"gamma": design.gamma}))
     bode = {}
@@ -85,6 +91,11 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         "bode_integral_rad_s": bode,
         "tustin_loop_rel_error_200hz": disc.loop_check.max_rel_error,
         "tustin_controller_rel_error_200hz": disc.controller_check.max_rel_error,
+        "tustin_exact_loop_rel_error_200hz": exact.max_rel_error,
+        "discrete_spectral_radius": {
+            "affine_fit": [float(x) for x in disc.loop_check.discrete_spectral_radius],
+            "exact": [float(x) for x in exact.discrete_spectral_radius],
+            "alphas": [float(a) for a in exact.alphas]},
         "design_time_s": design.elapsed_s,
         # robust-stability channels (R1): D-scaled norms of the complex-uncertainty loops at the
         # real-parameter extremes that entered the design; below 1 proves those cases stable
