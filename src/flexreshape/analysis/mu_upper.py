@@ -173,8 +173,14 @@ class UpperBoundSolver:
         P = (Uk * pi[keep]) @ Uk.conj().T
         A = (Mh - 1j * Gh).conj().T
         K = Mh @ P @ A - P @ A @ Mh
-        L = Ei @ K
-        W = Mh @ P
+        return f, self.parameter_gradient(Ei @ K, Mh @ P, E) / scale
+
+    def parameter_gradient(self, L, W, E):
+        """Gradient with respect to the parameters x from ``L = E^-1 K`` and ``W = Mhat P``.
+
+        ``K`` is the derivative of the scaled matrix's weighted top eigenspace with respect to E and
+        ``P`` the eigenspace projector; shared by the mu bound and the skewed worst-case bound.
+        """
         s = self._sl
         g = np.empty(self.n_params)
         Ld = np.real(np.diag(L)) * np.real(np.diag(E))
@@ -188,7 +194,7 @@ class UpperBoundSolver:
         Wji, Wij = W[self.g_j, self.g_i], W[self.g_i, self.g_j]
         g[s[4] : s[5]] = -2.0 * (Wji + Wij).imag
         g[s[5] : s[6]] = -2.0 * (Wji - Wij).real
-        return f, g / scale
+        return g
 
     def osborne_stack(self, Ms, sweeps=40):
         """Osborne log-diagonal scalings and their D-only bounds for a stack (n_freq, n, n) at once.

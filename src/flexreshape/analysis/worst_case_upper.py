@@ -200,20 +200,7 @@ class SkewedBound:
         A = (Mh - 1j * Gh).conj().T
         Zt = P @ A + (1.0 - g2) * np.outer(y, u_full.conj())
         K = Mh @ Zt - Zt @ Mh
-        Lm = Ei @ K
-        W = Mh @ P
-        S, s = self.S, self.S._sl
-        g = np.empty(x.size)
-        Ld = np.real(np.diag(Lm) * np.diag(E))
-        Ld = Ld - Ld.mean()
-        g[s[0] : s[1]] = 2.0 * np.bincount(S.diag_group, Ld, S.n_groups)
-        Lt = Lm[S.off_j, S.off_i]
-        g[s[1] : s[2]] = 2.0 * Lt.real
-        g[s[2] : s[3]] = -2.0 * Lt.imag
-        g[s[3] : s[4]] = -2.0 * W[S.g_diag, S.g_diag].imag
-        Wji, Wij = W[S.g_j, S.g_i], W[S.g_i, S.g_j]
-        g[s[4] : s[5]] = -2.0 * (Wji + Wij).imag
-        g[s[5] : s[6]] = -2.0 * (Wji - Wij).real
+        g = self.S.parameter_gradient(Ei @ K, Mh @ P, E)
         if not np.all(np.isfinite(g)):
             return np.inf, np.zeros(x.size)
         return float(np.log(g2)), g / g2

@@ -92,8 +92,12 @@ def complex_channel(G_exp: UncertainSystem, reference, weights, alpha: float,
     who = "complex_channel"
     if not isinstance(G_exp, UncertainSystem):
         raise TypeError(f"{who}: G_exp must be an UncertainSystem, got {type(G_exp).__name__}")
-    real_values = dict(real_values or {})
     P = generalized_plant(G_exp, reference, weights, alpha=alpha, epsilon=1.0).usys
+    return _open_complex(P, float(alpha), dict(real_values or {}), who)
+
+
+def _open_complex(P: UncertainSystem, alpha: float, real_values: dict, who: str) -> ComplexChannel:
+    """:func:`complex_channel` on an already assembled ``P(alpha)`` (uncertain, epsilon = 1)."""
     blocks = {b.name: b for b in P.blocks}
     for name, v in real_values.items():
         if name not in blocks or blocks[name].kind != "real":
@@ -110,7 +114,7 @@ def complex_channel(G_exp: UncertainSystem, reference, weights, alpha: float,
            for b in Pc.blocks):
         raise ValueError(f"{who}: only complex scalar and full blocks are supported, got "
                          f"{[(b.name, b.kind, b.n_w) for b in Pc.blocks]}")
-    return ComplexChannel(float(alpha), real_values, Pc.M, tuple(int(b.n_w) for b in Pc.blocks),
+    return ComplexChannel(alpha, real_values, Pc.M, tuple(int(b.n_w) for b in Pc.blocks),
                           tuple(int(b.n_z) for b in Pc.blocks), tuple(b.name for b in Pc.blocks))
 
 
@@ -240,9 +244,11 @@ def screen_real_samples(G_exp: UncertainSystem, reference, weights, K, alphas: S
     found = []
     for a in alphas:
         Ka = K.at(float(a)) if hasattr(K, "at") else K
+        # one P(alpha) per alpha; each extreme only substitutes its real values into it
+        P = generalized_plant(G_exp, reference, weights, alpha=float(a), epsilon=1.0).usys
         for name in names:
             for v in (-1.0, 1.0):
-                ch = complex_channel(G_exp, reference, weights, float(a), {name: v})
+                ch = _open_complex(P, float(a), {name: v}, "screen_real_samples")
                 T = channel_loop(ch, Ka, nmeas, ncon)
                 if T.nstates and np.max(np.linalg.eigvals(T.A).real) >= 0:
                     found.append((np.inf, float(a), {name: v}))

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .spectral import _signal_1d
+
 __all__ = ["LocalPolynomialEstimate", "frf_local_polynomial", "pool_local_polynomial"]
 
 
@@ -196,19 +198,9 @@ def frf_local_polynomial(
 
 
 def _signal(x, func: str, name: str) -> np.ndarray:
-    a = np.asarray(x)
-    if a.dtype.kind not in "fiu":
-        raise TypeError(f"{func}: {name} must be a real numeric array, got dtype {a.dtype}")
-    a = np.asarray(a, dtype=float)
-    if a.ndim == 2 and 1 in a.shape:
-        a = a.ravel()
-    if a.ndim != 1:
-        raise ValueError(f"{func}: {name} must be one-dimensional, got shape {a.shape}")
+    a = _signal_1d(x, func, name)
     if a.size < 8:
         raise ValueError(f"{func}: {name} must have at least 8 samples, got {a.size}")
-    if not np.all(np.isfinite(a)):
-        first = int(np.flatnonzero(~np.isfinite(a))[0])
-        raise ValueError(f"{func}: {name} must be finite, got NaN or Inf (first at sample {first})")
     return a
 
 
