@@ -11,6 +11,12 @@ reading that keeps every frozen H(alpha) stable: extrapolating a 100x damping in
 open loop would put a pole in the right half-plane. A changed complex pair enters the state matrix
 as ``alpha * [[df, dg], [-dg, df]]``, a rank-2 term, so each changed pair costs two repetitions of
 alpha and the paper's three changed pairs give n_H = 6.
+
+The modal form is identification's (:func:`flexreshape.ident.modal_form`, MATLAB ``canon``), the
+same one that builds ``G_exp``. Within a 2 x 2 block the modal coordinates are fixed only up to a
+scaled rotation, which commutes with every ``[[s, w], [-w, s]]`` block and hence with ``A0`` and
+``A1``: the scaling that form chooses (equal input and output norms per mode) changes ``B_i, C_i``
+but not the transfer function of any frozen ``H(alpha)``.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from flexreshape.ident.modal import ModalForm, modal_form
 from flexreshape.uncertain import UncertainSystem, UReal, uss
 
 __all__ = [
@@ -31,44 +38,6 @@ __all__ = [
     "paper_mode_targets",
     "reference_model",
 ]
-
-
-@dataclass(frozen=True)
-class ModalForm:
-    """Real block-diagonal modal form of a state-space system (paper eq. 3).
-
-    Attributes
-    ----------
-    A : ndarray (n, n)
-        Block diagonal: ``[[Re l, Im l], [-Im l, Re l]]`` per complex pair (Im l > 0), ``[l]`` per
-        real eigenvalue, sorted by natural frequency.
-    B, C, D : ndarray
-        Input, output and feedthrough matrices in modal coordinates.
-    eigenvalues : ndarray of complex
-        One eigenvalue per block (the one with Im >= 0), rad/s.
-    slices : tuple of slice
-        State indices of each block.
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    eigenvalues: np.ndarray
-    slices: tuple
-
-    @property
-    def frequencies_hz(self) -> np.ndarray:
-        """Natural frequency ``|lambda| / 2 pi`` of each block, Hz."""
-        return np.abs(self.eigenvalues) / (2 * np.pi)
-
-    @property
-    def damping(self) -> np.ndarray:
-        """Damping ratio ``-Re(lambda) / |lambda|`` of each block."""
-        return -self.eigenvalues.real / np.abs(self.eigenvalues)
-
-    def statespace(self) -> control.StateSpace:
-        return control.ss(self.A, self.B, self.C, self.D)
 
 
 def _check_statespace(sys, who, arg, *, allow_static=False):
@@ -86,67 +55,6 @@ def _check_statespace(sys, who, arg, *, allow_static=False):
     if sys.nstates == 0 and not allow_static:
         raise ValueError(f"{who}: {arg} must have at least one state, got a static gain")
     return sys
-
-
-def modal_form(sys) -> ModalForm:
-    """Real modal (block-diagonal) form of a continuous system, as MATLAB ``canon(sys, 'modal')``.
-
-    Parameters
-    ----------
-    sys : control.StateSpace or TransferFunction
-        Continuous-time system with diagonalisable state matrix (distinct eigenvalues).
-
-    Returns
-    -------
-    ModalForm
-        Blocks sorted by natural frequency.
-
-    Raises
-    ------
-    TypeError, ValueError
-        Not a continuous-time LTI system, non-finite matrices, or a defective state matrix
-        (repeated eigenvalues without a full set of eigenvectors).
-
-    References
-    ----------
-    Paper eq. (3); T. Kailath, *Linear Systems* (1980), §2.2.
-    """
-    sys = _check_statespace(sys, "modal_form", "sys")
-    lam, V = np.linalg.eig(sys.A)
-    if np.linalg.cond(V) > 1e10:
-        raise ValueError(
-            f"modal_form: sys.A is (nearly) defective (eigenvector condition {np.linalg.cond(V):.2e}); "
-            f"the modal form needs distinct eigenvalues"
-        )
-    scale = max(1.0, float(np.max(np.abs(lam))))
-    keep = [k for k in range(lam.size) if lam[k].imag >= -1e-12 * scale]
-    keep.sort(key=lambda k: (abs(lam[k]), lam[k].imag))
-    cols, blocks, eigs = [], [], []
-    for k in keep:
-        v = V[:, k]
-        if abs(lam[k].imag) <= 1e-12 * scale:
-            cols.append(v.real / np.linalg.norm(v.real))
-            blocks.append(np.array([[lam[k].real]]))
-            eigs.append(complex(lam[k].real, 0.0))
-        else:
-            # A [Re v, Im v] = [Re v, Im v] [[s, w], [-w, s]] for lambda = s + jw, A v = lambda v
-            cols.extend([v.real, v.imag])
-            s, w = lam[k].real, lam[k].imag
-            blocks.append(np.array([[s, w], [-w, s]]))
-            eigs.append(complex(s, w))
-    T = np.column_stack(cols)
-    if T.shape[1] != sys.nstates:
-        raise ValueError("modal_form: eigenvalue pairing failed (complex eigenvalues without conjugates)")
-    Tinv = np.linalg.inv(T)
-    A = np.zeros((sys.nstates, sys.nstates))
-    slices, i = [], 0
-    for blk in blocks:
-        n = blk.shape[0]
-        A[i:i + n, i:i + n] = blk
-        slices.append(slice(i, i + n))
-        i += n
-    return ModalForm(A, Tinv @ sys.B, sys.C @ T, np.array(sys.D, dtype=float), np.array(eigs),
-                     tuple(slices))
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,9 @@
 The paper fits each input channel separately, aggregates the channels into the 1 x 2 transfer matrix,
 reduces it by balanced truncation and puts the result into the real block-diagonal modal form of
 MATLAB's ``canon(sys, 'modal')``: 2 x 2 blocks [[Re l, Im l], [-Im l, Re l]] for complex pairs
-(Im l > 0) and 1 x 1 blocks for real eigenvalues, here sorted by natural frequency |l|.
+(Im l > 0) and 1 x 1 blocks for real eigenvalues, here sorted by natural frequency |l|. This is
+the package's one modal form: the design's reference model H(alpha) (eq. 22) takes its B_i, C_i
+from it too.
 """
 
 from __future__ import annotations
@@ -30,6 +32,11 @@ class ModalForm:
         One eigenvalue per block (Im >= 0), in block order.
     block_slices : tuple of slice
         State indices of each block.
+    A, B, C, D : ndarray
+        The matrices of ``system`` (read-only views by name).
+    frequencies_hz, damping, slices
+        Aliases of ``natural_frequencies_hz``, ``damping_ratios``, ``block_slices``; with
+        ``statespace()`` (= ``system``) they are the names of ``flexreshape.design.modal_form``.
     """
 
     system: control.StateSpace
@@ -47,6 +54,48 @@ class ModalForm:
         """-Re(lambda_i) / |lambda_i| of each block."""
         return -self.eigenvalues.real / np.abs(self.eigenvalues)
 
+    # The modal matrices of eq. (3) by name, as the reference model H(alpha) reads them.
+    @property
+    def A(self) -> np.ndarray:
+        """blkdiag(A_1, ..., A_n), exact [[Re l, Im l], [-Im l, Re l]] and [l] blocks."""
+        return np.asarray(self.system.A)
+
+    @property
+    def B(self) -> np.ndarray:
+        """Modal input matrix, rows B_i of each block."""
+        return np.asarray(self.system.B)
+
+    @property
+    def C(self) -> np.ndarray:
+        """Modal output matrix, columns C_i of each block."""
+        return np.asarray(self.system.C)
+
+    @property
+    def D(self) -> np.ndarray:
+        """Feedthrough (unchanged by the state transformation)."""
+        return np.asarray(self.system.D)
+
+    # The names the design layer used for its own copy of this form (before it imported this
+    # one), kept so that callers of ``flexreshape.design.modal_form`` read the same fields.
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        """Same as :attr:`natural_frequencies_hz` (Hz)."""
+        return self.natural_frequencies_hz
+
+    @property
+    def damping(self) -> np.ndarray:
+        """Same as :attr:`damping_ratios`."""
+        return self.damping_ratios
+
+    @property
+    def slices(self) -> tuple[slice, ...]:
+        """Same as :attr:`block_slices`."""
+        return self.block_slices
+
+    def statespace(self) -> control.StateSpace:
+        """Same as :attr:`system`."""
+        return self.system
+
 
 def _check_ss(sys, func: str) -> control.StateSpace:
     if isinstance(sys, control.TransferFunction):
@@ -55,6 +104,9 @@ def _check_ss(sys, func: str) -> control.StateSpace:
         raise TypeError(f"{func}: sys must be a control.StateSpace or TransferFunction, got {type(sys).__name__}")
     if sys.isdtime(strict=True):
         raise ValueError(f"{func}: sys must be continuous-time, got dt={sys.dt}")
+    for name in "ABCD":
+        if not np.all(np.isfinite(getattr(sys, name))):
+            raise ValueError(f"{func}: sys.{name} contains NaN or Inf")
     return sys
 
 
