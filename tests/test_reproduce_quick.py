@@ -6,12 +6,17 @@ settings, about a minute on an idle machine. The numbers are not compared with t
 delivers a complete, strictly valid run directory.
 """
 
+import ctypes
 import json
 import math
+import shutil
+import subprocess
 
+import numpy as np
 import pytest
 
 from flexreshape.pipeline import reproduce
+from flexreshape.runtime import TustinExactController, load_controller_json
 
 # design.md §3, "summary.json keys"
 REQUIRED = ("modes_hz", "fit_nrmse", "gexp_order", "gamma", "gamma_per_alpha", "controller_order",
@@ -76,3 +81,34 @@ def test_quick_report_and_controller_file_are_written(quick_run):
         assert any(p.name.startswith(name) for p in (quick_run / "figures").glob("*.png")), name
     ctrl = json.loads((quick_run / "controller.json").read_text())
     assert ctrl  # loaded back by the runtime tests; here: written and valid JSON
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no system C compiler")
+def test_quick_run_ships_a_c_controller_equal_to_its_controller_json(quick_run, tmp_path):
+    """The run's controller.c and the exact eq. (24) controller loaded from its controller.json give
+    the same output to 1e-12 on a sequence with alpha moving, as the firmware would run it."""
+    c = load_controller_json(quick_run / "controller.json").controller()
+    assert isinstance(c, TustinExactController)
+    lib = tmp_path / "libk.so"
+    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
+                    "-fPIC", "-shared", "-o", str(lib), str(quick_run / "controller.c"), "-lm"], check=True)
+    so = ctypes.CDLL(str(lib))
+    so.flexreshape_k_state_size.restype = ctypes.c_size_t
+    so.flexreshape_k_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double,
+                                      ctypes.POINTER(ctypes.c_double)]
+    state = ctypes.create_string_buffer(so.flexreshape_k_state_size())
+    so.flexreshape_k_reset(state)
+    rng = np.random.default_rng(5)
+    N = 2000
+    y = 1e-6 * rng.standard_normal((N, c.ninputs))
+    alpha = np.concatenate([np.full(500, -1.0), np.linspace(-1.0, 1.0, 1000), np.full(500, 1.0)])
+    yb, ub = (ctypes.c_double * c.ninputs)(), (ctypes.c_double * c.noutputs)()
+    err = 0.0
+    for k in range(N):
+        yb[:] = list(y[k])
+        code = so.flexreshape_k_step(state, yb, float(alpha[k]), ub)
+        u = c.step(y[k], alpha[k])
+        assert code == c.fault_code
+        err = max(err, float(np.max(np.abs(np.array(ub[:]) - u))))
+    assert c.fault is None
+    assert err <= 1e-12

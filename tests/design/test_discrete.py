@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from flexreshape.design.discrete import discretise_design, write_design_controller
-from flexreshape.runtime import load_controller_json
+from flexreshape.runtime import TustinExactController, load_controller_json
 
 
 def _lpv():
@@ -50,6 +50,39 @@ def test_controller_json_round_trips(small, tmp_path):
     loaded = load_controller_json(path)
     assert np.allclose(loaded.discrete.A0, d.tustin.discrete.A0)
     assert np.allclose(loaded.discrete.A1, d.tustin.discrete.A1)
+
+
+def test_exact_eq24_loop_agrees_with_the_continuous_loop_up_to_200_hz(small):
+    d = discretise_design(_lpv(), small["G"])
+    assert d.exact_loop_check.stable
+    # only the Tustin frequency warping remains (3.3 % at 200 Hz), no affine-fit error on top
+    assert d.exact_loop_check.max_rel_error < 0.05
+    assert d.exact_loop_check.max_rel_error <= d.loop_check.max_rel_error + 1e-9
+
+
+def test_controller_json_runs_the_exact_eq24_controller(small, tmp_path):
+    """Loading controller.json gives the controller whose every step equals python-control's
+    bilinear transform of K(alpha) frozen at that sample's alpha (an independent discretisation)."""
+    K0, K1 = _lpv()
+    d = discretise_design((K0, K1), small["G"])
+    path = write_design_controller(tmp_path / "controller.json", d)
+    data = json.loads(path.read_text())
+    assert data["discretisation"]["realisation"] == "tustin_exact"
+    assert data["discretisation"]["exact_loop_rel_error"] == pytest.approx(d.exact_loop_check.max_rel_error)
+    c = load_controller_json(path).controller()
+    assert isinstance(c, TustinExactController)
+    rng = np.random.default_rng(3)
+    y = 1e-4 * rng.standard_normal((40, 1))
+    for a in (-1.0, 0.3):
+        Ka = control.ss(K0.A + a * K1.A, K0.B + a * K1.B, K0.C + a * K1.C, K0.D + a * K1.D)
+        Kd = control.c2d(Ka, 5e-4, method="bilinear")
+        x = np.zeros(3)
+        c.reset()
+        for yk in y:
+            u_ref = Kd.C @ x + Kd.D @ yk
+            x = Kd.A @ x + Kd.B @ yk
+            # c2d's state is a similarity transform of the integrator-memory state; outputs agree
+            assert np.allclose(c.step(yk, a), u_ref, rtol=1e-9, atol=1e-15)
 
 
 def test_bad_inputs_are_rejected(small):

@@ -1,4 +1,4 @@
-"""Everything the design stage writes: Figs. 11-13, controller.json and the summary numbers.
+"""Everything the design stage writes: Figs. 11-13, controller.json, controller.c and the summary numbers.
 
 The pipeline's design stage loads ``G_exp`` from identification, calls :func:`design_controller`
 and then this function; it returns the stage contract ``{"summary": {...}, "artifacts": [...]}``.
@@ -11,7 +11,7 @@ from pathlib import Path
 import control
 import numpy as np
 
-from flexreshape.runtime import TustinExactController, check_closed_loop
+from flexreshape.runtime import export_c
 
 from .discrete import discretise_design, write_design_controller
 from .figures import figure11_reference, figure12_controller, figure13_sensitivity
@@ -25,8 +25,8 @@ __all__ = ["write_design_artifacts"]
 
 def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: DesignWeights,
                            design: ReshapingDesign, *, dt: float = 5e-4) -> dict:
-    """Write ``figures/fig11_reference.png``, ``fig12_controller.png``, ``fig13_sensitivity.png``
-    and ``controller.json`` under ``out_dir``; return the summary for ``summary.json``.
+    """Write ``figures/fig11_reference.png``, ``fig12_controller.png``, ``fig13_sensitivity.png``,
+    ``controller.json`` and ``controller.c`` under ``out_dir``; return the summary for ``summary.json``.
 
     Parameters
     ----------
@@ -68,12 +68,15 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
                              design.controller, gamma=design.gamma),
     ]
     disc = discretise_design(design.controller, G_yu, dt=dt)
-    # the exact eq. (24) controller (what the validation runs) against the affine fit that
-    # controller.json stores: the fit's error can destabilise a loop the exact one keeps stable
-    exact = check_closed_loop(G_yu, design.controller,
-                              TustinExactController(design.controller, dt=dt), sign=-1)
+    # the exact eq. (24) controller runs (validation, controller.json's realisation, the C
+    # export); the affine fit beside it is reported because its error can destabilise a loop
+    # that the exact one keeps stable
+    exact = disc.exact_loop_check
     arts.append(write_design_controller(out / "controller.json", disc,
                                         metadata={"gamma": design.gamma}))
+    # the same law in dependency-free C (input y_k = -(y + n), rad; output u_k, V)
+    export_c(disc.exact, out / "controller.c", prefix="flexreshape_k")
+    arts.append(out / "controller.c")
     bode = {}
     for a in design.alphas:
         L, S = loop_sensitivity(control.ss(G_yu), design.controller.at(a))

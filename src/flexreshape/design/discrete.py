@@ -1,9 +1,17 @@
 """Tustin discretisation of the designed K(alpha) and the continuous/discrete closed-loop check.
 
-The discretisation itself (paper eq. 24 in alpha-affine form) and the frequency-response loop check
-live in :mod:`flexreshape.runtime`; this module applies them to the reshaping design with its sign
-convention: the controller measures ``y_k = -(y + n)`` (Fig. 10), so relative to the plant output
-the loop is ``u = r - K(alpha) y`` (``sign = -1`` in :func:`~flexreshape.runtime.check_closed_loop`).
+The discretisation itself and the frequency-response loop check live in :mod:`flexreshape.runtime`;
+this module applies them to the reshaping design with its sign convention: the controller measures
+``y_k = -(y + n)`` (Fig. 10), so relative to the plant output the loop is ``u = r - K(alpha) y``
+(``sign = -1`` in :func:`~flexreshape.runtime.check_closed_loop`).
+
+Two discrete forms are built and checked.  The one that runs is paper eq. (24) itself, the Tustin
+transform of the continuous affine K(alpha) evaluated for the alpha of each sample
+(:class:`~flexreshape.runtime.TustinExactController`).  Beside it, the least-squares affine fit
+``Kd0 + alpha Kd1`` of the frozen Tustin matrices (:func:`~flexreshape.runtime.tustin_lpv`) is kept
+for simulators that need matrices affine in alpha; on the designs of this project its error can be
+large (109 % controller error at alpha = -1 on the session-3 design, a loop that diverged on the
+twin), so ``controller.json`` records the exact form as the realisation to run.
 """
 
 from __future__ import annotations
@@ -16,6 +24,7 @@ import control
 from flexreshape.runtime import (
     ClosedLoopCheck,
     TustinCheck,
+    TustinExactController,
     TustinLPV,
     check_closed_loop,
     check_tustin,
@@ -33,17 +42,23 @@ class DiscreteDesign:
     Attributes
     ----------
     tustin : TustinLPV
-        ``Kd(alpha) = Kd0 + alpha Kd1`` at sample time ``dt`` (eq. 24, affine fit of the exact
-        frozen-alpha Tustin matrices).
+        ``Kd(alpha) = Kd0 + alpha Kd1`` at sample time ``dt``: the least-squares affine fit of the
+        exact frozen-alpha Tustin matrices.
     controller_check : TustinCheck
-        ``Kd(e^{jwT})`` against ``K(jw)`` up to ``f_max_hz``.
+        The affine fit's ``Kd(e^{jwT})`` against ``K(jw)`` up to ``f_max_hz``.
     loop_check : ClosedLoopCheck
-        Discrete against continuous closed loop ``r -> y`` up to ``f_max_hz``.
+        Discrete (affine fit) against continuous closed loop ``r -> y`` up to ``f_max_hz``.
+    exact : TustinExactController
+        Paper eq. (24) evaluated exactly for the current alpha: the controller that runs.
+    exact_loop_check : ClosedLoopCheck
+        Discrete (exact eq. 24) against continuous closed loop ``r -> y`` up to ``f_max_hz``.
     """
 
     tustin: TustinLPV
     controller_check: TustinCheck
     loop_check: ClosedLoopCheck
+    exact: TustinExactController
+    exact_loop_check: ClosedLoopCheck
 
 
 def _parts(controller, who):
@@ -63,7 +78,10 @@ def _parts(controller, who):
 def discretise_design(controller, G_yu, *, dt: float = 5e-4, f_max_hz: float = 200.0,
                       alphas=None, delay_samples: int = 0,
                       plant_response: str = "continuous") -> DiscreteDesign:
-    """Tustin-discretise K(alpha) keeping the alpha-affine form and check both loops to 200 Hz.
+    """Tustin-discretise K(alpha) (paper eq. 24) and check the discrete loops to 200 Hz.
+
+    Builds the exact eq. (24) controller and the affine fit of its frozen matrices, and checks each
+    discrete closed loop against the continuous one.
 
     Parameters
     ----------
@@ -101,14 +119,21 @@ def discretise_design(controller, G_yu, *, dt: float = 5e-4, f_max_hz: float = 2
         raise TypeError(f"{who}: G_yu must be a control.StateSpace, got {type(G_yu).__name__}")
     td = tustin_lpv(K0, K1, dt)
     kc = check_tustin(td.continuous, td, f_max_hz=f_max_hz)
-    lc = check_closed_loop(G_yu, (K0, K1), td, f_max_hz=f_max_hz, alphas=alphas,
-                           delay_samples=delay_samples, sign=-1, plant_response=plant_response)
-    return DiscreteDesign(td, kc, lc)
+    loop = dict(f_max_hz=f_max_hz, alphas=alphas, delay_samples=delay_samples, sign=-1,
+                plant_response=plant_response)
+    lc = check_closed_loop(G_yu, (K0, K1), td, **loop)
+    exact = TustinExactController(K0, K1, dt=dt, alpha_range=td.alpha_range)
+    ec = check_closed_loop(G_yu, (K0, K1), exact, **loop)
+    return DiscreteDesign(td, kc, lc, exact, ec)
 
 
 def write_design_controller(path, discrete: DiscreteDesign, *, metadata: dict | None = None) -> Path:
     """Write ``controller.json`` (continuous and discrete matrices, alpha dependence, units, T).
 
+    The file records ``discretisation.realisation = "tustin_exact"``: loading it
+    (``load_controller_json(path).controller()``) gives the exact eq. (24) controller on the stored
+    continuous matrices, and ``export_c`` of that controller writes the same law in C.  The
+    ``discrete`` entry holds the affine fit, with both loop errors in ``discretisation``.
     The sign convention is recorded in the metadata: the controller input is ``y_k = -(y + n)``
     (rad), its outputs are added to the reference voltages (``u = r + u_k``, V).
 
@@ -135,4 +160,14 @@ def write_design_controller(path, discrete: DiscreteDesign, *, metadata: dict | 
     meta.update(metadata or {})
     n_y = discrete.tustin.continuous.K0.ninputs if hasattr(discrete.tustin.continuous, "K0") else None
     names = None if n_y is None else [f"y_k{i + 1}" for i in range(n_y)]
-    return write_controller_json(path, discrete.tustin, input_names=names, metadata=meta)
+    record = {"realisation": "tustin_exact",
+              "exact_loop_rel_error": float(discrete.exact_loop_check.max_rel_error),
+              "affine_fit_loop_rel_error": float(discrete.loop_check.max_rel_error),
+              "loop_check_f_max_hz": float(discrete.exact_loop_check.frequencies_hz[-1])}
+    return write_controller_json(path, discrete.tustin, input_names=names, metadata=meta,
+                                 limits=_limits(discrete.exact), discretisation=record)
+
+
+def _limits(c) -> dict:
+    return {"u_limit_v": c.u_limit_v, "rms_limit_v": c.rms_limit_v, "rms_window_s": c.rms_window_s,
+            "alpha_policy": c.alpha_policy}
