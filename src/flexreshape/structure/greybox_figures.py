@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .greybox import GreyboxResult, scale_uncertainty
+from .greybox_solve import GreyboxResult
+from .greybox_uncertainty import scale_uncertainty
 
 __all__ = ["write_fig8", "write_fig7b"]
 
