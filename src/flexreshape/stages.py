@@ -85,7 +85,13 @@ def identify_recordings(ctx: Context, recs) -> dict:
     Writes ``models/G_exp.npz``, ``models/G_yu.npz``, ``models/W_n.npz`` and the figures under
     ``ctx.out``; returns the stage result.
     """
-    from .ident import additive_weights, experimental_model, identify, multiplicative_weights
+    from .ident import (
+        additive_weights,
+        experimental_model,
+        identify,
+        multiplicative_weights,
+        sensor_bias,
+    )
     from .ident.figures import write_figures
     from .uncertain import save_uncertain
 
@@ -103,6 +109,12 @@ def identify_recordings(ctx: Context, recs) -> dict:
     save_uncertain(ctx.path("models", "G_yu.npz"), idn.plant.system)
     if idn.noise_weight is not None:
         save_uncertain(ctx.path("models", "W_n.npz"), idn.noise_weight.system)
+    # the static misalignment bias of the sensor (Fig. 2b), which W_n (7-160 Hz) does not hold
+    bias = sensor_bias(recs)
+    bias_rad = None if np.all(np.isnan(bias)) else np.nanmax(np.abs(bias), axis=0).tolist()
+    ctx.path("models", "sensor_bias.json").write_text(json.dumps(
+        {"bias_rad": bias_rad, "per_experiment_rad": [[None if np.isnan(v) else float(v) for v in row]
+                                                      for row in bias]}, indent=1))
     figs = write_figures(idn, recs, model, ctx.out / "figures", rng=ctx.config["seed"])
     return {
         "summary": {
@@ -112,6 +124,7 @@ def identify_recordings(ctx: Context, recs) -> dict:
             "gexp_blocks": [[b.name, b.kind, b.repeat] for b in model.G_exp.blocks],
             "identification_samples": [int(r.n_samples) for r in recs],
             "noise_weight_coverage": None if idn.noise_weight is None else idn.noise_weight.coverage,
+            "sensor_bias_rad": bias_rad,
         },
         "artifacts": [str(p) for p in figs.values()],
     }
@@ -167,6 +180,12 @@ def _identified_models(ctx: Context):
     return G_exp, G_yu, W_n
 
 
+def _sensor_bias(ctx: Context):
+    """The identified static sensor bias per output (rad), or None (no noise phase, older runs)."""
+    p = ctx.out / "models" / "sensor_bias.json"
+    return json.loads(p.read_text()).get("bias_rad") if p.exists() else None
+
+
 def _design_inputs(ctx: Context):
     """G_exp, G_yu, H(alpha) and the weights of the design (deterministic in the identified models)."""
     from .design import design_weights, modal_form, paper_mode_targets, reference_model
@@ -180,7 +199,13 @@ def _design_inputs(ctx: Context):
     kept = [k for k, f in enumerate(mf.frequencies_hz) if f <= 70.0]
     targets = [t for t in paper_mode_targets(mf.frequencies_hz[kept], mf.damping[kept])
                if mf.damping[kept[t.index]] * t.damping_factor < 0.9]
-    return G_exp, G_yu, reference_model(G_yu, targets), design_weights(W_n, _ident_rms_v(ctx))
+    # the sensor's static bias joins W_n (design.bias_weight): without it the design is free to
+    # give K(alpha) a static gain that turns the bias into a constant coil voltage (docs/design.md)
+    effort = ctx.config.get("bias_effort_v", 0.01)
+    bias = _sensor_bias(ctx) if effort else None
+    weights = design_weights(W_n, _ident_rms_v(ctx), bias_rad=bias,
+                             **({"bias_effort_v": effort} if effort else {}))
+    return G_exp, G_yu, reference_model(G_yu, targets), weights
 
 
 def _designed_controller(ctx: Context):

@@ -3,7 +3,9 @@ import numpy as np
 import pytest
 from scipy import integrate
 
+from flexreshape.analysis import hinf_norm
 from flexreshape.design.weights import (
+    bias_weight,
     design_weights,
     effort_weight,
     reference_weight,
@@ -93,3 +95,44 @@ def test_bad_inputs_are_rejected():
         design_weights("noise", 0.05)
     with pytest.raises(ValueError, match="stable"):
         design_weights(control.ss(control.tf([1], [1, -1])), 0.05)
+
+
+def test_bias_weight_bounds_the_static_coil_voltage_of_a_static_gain():
+    """With u = k (n + b) and W_u = 1/w_u, the e_u channel's norm is k |b| / effort_v (closed form):
+    it is below 1 exactly when the bias's static coil voltage k |b| stays below effort_v."""
+    b, ev, wu = 6.55e-6, 0.01, 5e-3
+    Wb = bias_weight(b, w_u=wu, effort_v=ev)
+    for k in (100.0, 1526.7, 2000.0):
+        chan = effort_weight(wu, n_inputs=1) * k * Wb
+        assert hinf_norm(chan, tol=1e-9)[0] == pytest.approx(k * b / ev, rel=1e-8)
+    # first-order low-pass at the corner: -3 dB
+    assert _gain(Wb, 0.1)[0, 0, 0] == pytest.approx(b * wu / ev / np.sqrt(2), rel=1e-9)
+
+
+def test_bias_weight_is_diagonal_per_output_and_takes_the_magnitude_of_the_bias():
+    Wb = bias_weight([-2e-6, 4e-6], n_outputs=2)
+    g = _gain(Wb, 1e-4)[:, :, 0]
+    assert g[0, 1] == 0 and g[1, 0] == 0
+    assert g[1, 1] == pytest.approx(2 * g[0, 0], rel=1e-6)
+
+
+def test_design_weights_add_the_bias_term_to_w_n():
+    W_n = control.tf([1e-8, 1e-8 * 2 * np.pi * 50], [1, 2 * np.pi * 5])
+    plain = design_weights(W_n, 0.05)
+    biased = design_weights(W_n, 0.05, bias_rad=6.55e-6)
+    f = np.array([1e-3, 0.1, 10.0, 100.0])
+    diff = np.asarray(biased.W_n(2j * np.pi * f)).ravel() - np.asarray(plain.W_n(2j * np.pi * f)).ravel()
+    Wb = np.asarray(bias_weight(6.55e-6)(2j * np.pi * f)).ravel()
+    assert np.allclose(diff, Wb, rtol=1e-9, atol=0)
+    assert biased.W_u.dcgain() == pytest.approx(plain.W_u.dcgain())
+
+
+def test_bias_weight_rejects_bad_input():
+    with pytest.raises(ValueError, match="bias_weight: bias_rad"):
+        bias_weight(np.nan)
+    with pytest.raises(ValueError, match="bias_weight: effort_v"):
+        bias_weight(1e-6, effort_v=0.0)
+    with pytest.raises(ValueError, match="bias_weight: bias_rad must have n_outputs"):
+        bias_weight([1e-6, 2e-6, 3e-6], n_outputs=2)
+    with pytest.raises(ValueError, match="bias_weight: n_outputs"):
+        bias_weight(1e-6, n_outputs=0)

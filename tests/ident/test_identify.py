@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flexreshape.ident import Recording, estimate_experiment, identify, split_phases
+from flexreshape.ident import Recording, estimate_experiment, identify, sensor_bias, split_phases
 
 
 def test_split_phases_recovers_the_schedule_layout(schedule):
@@ -91,3 +91,25 @@ def test_identify_falls_back_to_welch_when_the_records_cannot_resolve_a_mode():
     idn = identify(recs, n_poles=8, order=4, strictly_proper=True)
     assert idn.estimator == "welch"
     assert identify(recs, n_poles=8, order=4, strictly_proper=True, estimator="lpm").estimator == "lpm"
+
+
+def test_sensor_bias_is_the_mean_output_of_the_noise_phase():
+    rng = np.random.default_rng(0)
+    n0, n1 = 4000, 3000
+    u = np.zeros((n0 + n1, 2))
+    u[n0:, 0] = rng.standard_normal(n1)
+    # the excitation phase carries a large response that must not enter the bias estimate
+    y = np.concatenate([6.55e-6 + 1e-7 * rng.standard_normal(n0), 1e-3 * np.ones(n1)])[:, None]
+    always_on = Recording(u=np.column_stack([np.ones(100), np.zeros(100)]), y=np.zeros((100, 1)), fs_hz=2000.0)
+    b = sensor_bias([Recording(u=u, y=y, fs_hz=2000.0), always_on])
+    assert b.shape == (2, 1)
+    assert b[0, 0] == pytest.approx(np.mean(y[:n0, 0]), rel=1e-12)
+    assert abs(b[0, 0] - 6.55e-6) < 5 * 1e-7 / np.sqrt(n0)
+    assert np.isnan(b[1, 0])  # no all-zero input phase: no estimate
+
+
+def test_sensor_bias_rejects_bad_input():
+    with pytest.raises(ValueError, match="sensor_bias: recordings"):
+        sensor_bias([])
+    with pytest.raises(TypeError, match=r"sensor_bias: recordings\[0\]"):
+        sensor_bias([np.zeros(3)])

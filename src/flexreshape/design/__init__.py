@@ -42,6 +42,7 @@ from .robustness import (
 from .synthesis import ReshapingDesign, design_controller, full_order_bound, modal_initial
 from .weights import (
     DesignWeights,
+    bias_weight,
     design_weights,
     effort_weight,
     reference_weight,
@@ -70,6 +71,7 @@ __all__ = [
     "design_controller",
     "design_weights",
     "discretise_design",
+    "bias_weight",
     "effort_weight",
     "full_order_bound",
     "generalized_plant",

@@ -16,6 +16,7 @@ from scipy import linalg, signal
 
 __all__ = [
     "DesignWeights",
+    "bias_weight",
     "design_weights",
     "effort_weight",
     "reference_weight",
@@ -117,6 +118,68 @@ def effort_weight(w_u: float = 5e-3, *, n_inputs: int = 2) -> control.StateSpace
         raise ValueError(f"effort_weight: n_inputs must be a positive integer, got {n_inputs!r}")
     return control.ss(np.zeros((0, 0)), np.zeros((0, n_inputs)), np.zeros((n_inputs, 0)),
                       np.eye(int(n_inputs)) / v)
+
+
+def bias_weight(bias_rad, *, w_u: float = 5e-3, effort_v: float = 0.01, corner_hz: float = 0.1,
+                n_outputs: int = 1) -> control.StateSpace:
+    """W_b: a first-order low-pass on the measurement channel that stands for the static sensor bias.
+
+    The noise weight W_n bounds the measured noise ASD over 7-160 Hz (eq. 1), so the design does not
+    see the static misalignment bias b of the autocollimator (paper Fig. 2b: about 6.55 urad, below
+    0.1 Hz). A controller with a large static gain then turns b into a constant coil voltage
+    K(0) b: with the inertial actuators' zero static gain that voltage does nothing but use the
+    0.1 V RMS budget (measured on the session-3 design: |K(0)| = 1.7e4 V/rad at alpha = 1, 0.11 V
+    of DC on the twin, docs/design.md). Adding ``W_b`` to W_n puts the bias into the effort channel
+    ``e_u = W_u K S (W_n + W_b) d_n``: at gamma = 1 its static part bounds
+    ``|K(0) S(0)| |b| <= effort_v``.
+
+    ``W_b(s) = beta wc / (s + wc)`` per output, ``beta = |b| w_u / effort_v``, ``wc = 2 pi corner_hz``.
+
+    Parameters
+    ----------
+    bias_rad : float or array_like (n_outputs,)
+        Static bias of each measured output, rad (``flexreshape.ident.sensor_bias``).
+    w_u : float
+        The effort bound of W_u, V/sqrt(Hz) (:func:`effort_weight`).
+    effort_v : float
+        Static coil voltage the bias may cause at gamma = 1, V (default 0.01: 10 % of the 0.1 V
+        RMS limit).
+    corner_hz : float
+        Corner of the low-pass, Hz (the paper's bias lies below 0.1 Hz).
+    n_outputs : int
+        Number of measured outputs (when ``bias_rad`` is a scalar).
+
+    Returns
+    -------
+    control.StateSpace
+        n_outputs x n_outputs, diagonal, strictly proper, stable; the zero system's gain where
+        ``b = 0``.
+
+    Raises
+    ------
+    ValueError
+        Non-finite ``bias_rad`` or a size that does not match ``n_outputs``; non-positive ``w_u``,
+        ``effort_v`` or ``corner_hz``.
+
+    References
+    ----------
+    Paper §2.2.1 (Fig. 2b) and §3.1 item 4.
+    """
+    who = "bias_weight"
+    wu = _positive(w_u, who, "w_u")
+    ev = _positive(effort_v, who, "effort_v")
+    wc = 2 * np.pi * _positive(corner_hz, who, "corner_hz")
+    b = np.abs(np.atleast_1d(np.asarray(bias_rad, dtype=float))).ravel()
+    if np.ndim(bias_rad) == 0:
+        if isinstance(n_outputs, bool) or int(n_outputs) != n_outputs or n_outputs < 1:
+            raise ValueError(f"{who}: n_outputs must be a positive integer, got {n_outputs!r}")
+        b = np.full(int(n_outputs), b[0])
+    elif b.size != n_outputs and n_outputs != 1:
+        raise ValueError(f"{who}: bias_rad must have n_outputs = {n_outputs} entries, got {b.size}")
+    if not np.all(np.isfinite(b)):
+        raise ValueError(f"{who}: bias_rad must be finite, got {bias_rad!r}")
+    n = b.size
+    return control.ss(-wc * np.eye(n), np.eye(n), np.diag(b * wu / ev * wc), np.zeros((n, n)))
 
 
 def tracking_bound(*, inside: float = 50e-6, outside: float = 500e-6,
@@ -221,8 +284,9 @@ class DesignWeights:
 
 def design_weights(W_n, rms_v: float, *, w_u: float = 5e-3, n_inputs: int = 2,
                    reference_band_hz=(5.0, 200.0), tracking_inside: float = 50e-6,
-                   tracking_outside: float = 500e-6, tracking_band_hz=(7.0, 70.0)) -> DesignWeights:
-    """The paper's weights: W_n as given, W_r, W_u and W_p by the paper's rules.
+                   tracking_outside: float = 500e-6, tracking_band_hz=(7.0, 70.0),
+                   bias_rad=None, bias_effort_v: float = 0.01) -> DesignWeights:
+    """The paper's weights: W_n as given (plus the bias term), W_r, W_u and W_p by the paper's rules.
 
     Parameters
     ----------
@@ -233,6 +297,11 @@ def design_weights(W_n, rms_v: float, *, w_u: float = 5e-3, n_inputs: int = 2,
         RMS of the identification inputs, V (scales W_r).
     w_u, tracking_inside, tracking_outside : float
         Effort bound (V/sqrt(Hz)) and tracking-error bounds (rad/sqrt(Hz)).
+    bias_rad : float, array_like (ny,) or None
+        Static sensor bias, rad (``flexreshape.ident.sensor_bias``). If given, the measurement
+        weight becomes ``W_n + bias_weight(bias_rad)`` (:func:`bias_weight`); None keeps W_n.
+    bias_effort_v : float
+        ``effort_v`` of :func:`bias_weight`, V.
     n_inputs : int
         Number of actuators.
     reference_band_hz, tracking_band_hz : (float, float)
@@ -270,6 +339,9 @@ def design_weights(W_n, rms_v: float, *, w_u: float = 5e-3, n_inputs: int = 2,
     if W_n.ninputs != W_n.noutputs:
         raise ValueError(f"design_weights: W_n must be square (ny x ny), got "
                          f"{W_n.noutputs}x{W_n.ninputs}")
+    if bias_rad is not None:
+        W_n = control.parallel(W_n, bias_weight(bias_rad, w_u=w_u, effort_v=bias_effort_v,
+                                                n_outputs=W_n.noutputs))
     return DesignWeights(
         W_n=W_n,
         W_r=reference_weight(rms_v, band_hz=reference_band_hz, n_inputs=n_inputs),

@@ -32,6 +32,7 @@ from .identify import (
     fit_plant,
     identify,
     noise_weight,
+    sensor_bias,
     split_phases,
     stack_frfs,
 )
@@ -70,7 +71,7 @@ __all__ = [
     "ExcitationFilter", "ExcitationSchedule", "Phase", "band_limited_noise", "excitation_filter",
     "paper_schedule", "ramp_envelope", "truncated_normal_noise",
     "ExperimentSpectra", "Identification", "PlantFit", "coherence_weight", "estimate_experiment",
-    "fit_plant", "identify", "noise_weight", "split_phases", "stack_frfs",
+    "fit_plant", "identify", "noise_weight", "sensor_bias", "split_phases", "stack_frfs",
     "Recording", "load_recording", "save_recording",
     "LocalPolynomialEstimate", "frf_local_polynomial", "frf_std", "pool_local_polynomial", "pooled_estimate",
     "ModalForm", "aggregate_channels", "balanced_reduction", "modal_form",

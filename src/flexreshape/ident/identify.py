@@ -42,6 +42,7 @@ __all__ = [
     "ExperimentSpectra",
     "estimate_experiment",
     "noise_weight",
+    "sensor_bias",
     "coherence_weight",
     "stack_frfs",
     "PlantFit",
@@ -273,6 +274,51 @@ def noise_weight(
         raise ValueError(f"noise_weight: fewer than 2 frequency points with positive ASD in {band_hz} Hz")
     bound = fit_magnitude_bound(2 * np.pi * f[sel], asd[sel], order, coverage=coverage)
     return bound, f[sel], asd[sel]
+
+
+def sensor_bias(recordings) -> np.ndarray:
+    """Static measurement bias: the mean output over each experiment's noise-only phase.
+
+    The autocollimator reads a static misalignment between the laser and the mirror on top of the
+    plate's motion (paper §2.2.1, Fig. 2b: about 6.55 urad below 0.1 Hz). The plate, driven by
+    inertial actuators and zero-mean vibration, has no static pitch of its own, so the mean of y
+    with all inputs off estimates the bias. It is not part of W_n (fitted over 7-160 Hz), yet a
+    controller with static gain turns it into a constant coil voltage: the design bounds that with
+    :func:`flexreshape.design.bias_weight`.
+
+    Parameters
+    ----------
+    recordings : sequence of Recording
+        Experiments with a noise-only phase (inputs all zero) at the start.
+
+    Returns
+    -------
+    ndarray (n_experiments, n_outputs)
+        Mean of y over each experiment's noise phase, rad; NaN rows for experiments without one.
+
+    Raises
+    ------
+    TypeError
+        If an element has no ``u`` and ``y`` arrays.
+    ValueError
+        If ``recordings`` is empty.
+
+    References
+    ----------
+    Paper §2.2.1 and Fig. 2b.
+    """
+    recs = list(recordings)
+    if not recs:
+        raise ValueError("sensor_bias: recordings must hold at least one Recording, got none")
+    rows = []
+    for i, rec in enumerate(recs):
+        if not (hasattr(rec, "u") and hasattr(rec, "y")):
+            raise TypeError(f"sensor_bias: recordings[{i}] must be a Recording, got {type(rec).__name__}")
+        y = np.asarray(rec.y, float)
+        y = y[:, None] if y.ndim == 1 else y
+        noise = [p for p in split_phases(rec.u) if p.kind == "noise"]
+        rows.append(np.full(y.shape[1], np.nan) if not noise else y[noise[0].start:noise[0].stop].mean(axis=0))
+    return np.array(rows)
 
 
 def coherence_weight(coherence, *, floor: float = 1e-3) -> np.ndarray:
