@@ -15,6 +15,9 @@
    ``tests/design`` (5 grid alphas + 4 stability-only alphas, as the pipeline's design stage) and
    on the plate family of 1. Reported: the time ratio old/new and the gamma ratio new/old.
 
+4. ``fast_path``: hinfstruct's defaults against ``minimal=True, warm_start=True`` on the
+   paper-size problem and on order-0 COMPleib problems with independent references (issue 6).
+
 Run: ``python -m benchmarks synthesis`` (with ``OPENBLAS_NUM_THREADS=1`` on a shared machine, as
 ``make`` sets it: threaded BLAS on these small matrices is many times slower when oversubscribed).
 """
@@ -301,10 +304,69 @@ def paths(max_iter=60):
               f"  {t_new:10.1f}  {t_old / t_new:8.2f}")
 
 
+# Order-0 values with an independent reference (tests/synthesis): the global optimum of the two-gain
+# problems (test_compleib_global: log-polar grid + Nelder-Mead; HE1: its high-gain infimum), the
+# full-order LMI optimum where the order-0 design attains it (test_compleib_multigain: AC2,
+# HF2D_IS7, HF2D_IS8) and the Sobol + Nelder-Mead minimum (test_compleib_multigain: AC15, MFP,
+# NN15). Computed by those tests' code on 2026-12-12, docs/synthesis.md.
+REFERENCES = {"AC4": 0.9354671, "AC7": 0.0650907, "AC17": 6.6124279, "HE1": 0.15382085,
+              "NN5": 266.54447, "NN17": 11.218214, "AC2": 0.1114893, "HF2D_IS7": 36.550118,
+              "HF2D_IS8": 91.296586, "AC15": 15.1687087, "MFP": 31.5899227, "NN15": 0.0980896}
+
+
+def fast_path(seeds=(0,), max_iter=150, problems=tuple(REFERENCES)):
+    """hinfstruct's defaults against ``minimal=True, warm_start=True``, everything else equal.
+
+    Paper-size problem: one start per seed (hybrid, ``max_iter``, ``init_scale 0.1``), the CPU
+    time of this process (less sensitive than wall time to the other jobs on a shared machine)
+    and the wall time of the fast path as ratios of the default's, measured right before it.
+    COMPleib order 0: ``hinfstruct(P, ny, nu, 0)`` as a user calls it (4 starts, seed 0, 300
+    iterations), gamma over the reference above and the CPU time ratio.
+    """
+    fast = dict(minimal=True, warm_start=True)
+    plants, alphas = plate_family()
+    tun = AffineLPV.make(6, 1, 2, A="tridiagonal")
+    print(f"default (minimal=False, warm_start=False) against the fast path ({fast}):")
+    print(f"  paper-size problem, 1 start, {max_iter} iterations, init_scale 0.1, hybrid:")
+    print("  seed  gamma default  gamma fast  fast / default  CPU s default  CPU s fast"
+          "  CPU fast / default  wall fast / default")
+    for seed in seeds:
+        out = []
+        for opts in ({}, fast):
+            w0, c0 = time.perf_counter(), time.process_time()
+            d = hinfstruct(plants, 1, 2, 6, structure=tun, lpv=alphas, starts=1, seed=seed,
+                           max_iter=max_iter, init_scale=0.1, **opts)
+            out.append((d.gamma, time.process_time() - c0, time.perf_counter() - w0))
+        (g0, c0_, w0_), (g1, c1_, w1_) = out
+        print(f"  {seed:4d}  {g0:13.5f}  {g1:10.5f}  {g1 / g0:14.5f}  {c0_:13.1f}  {c1_:10.1f}"
+              f"  {c1_ / c0_:18.2f}  {w1_ / w0_:19.2f}", flush=True)
+    root = Path("/work/shared/benchmarks/compleib")
+    print("  COMPleib order 0, hinfstruct(P, ny, nu, 0) defaults (4 starts, seed 0):")
+    print("  problem  gains  reference   default / ref  fast / ref  CPU s default  CPU s fast"
+          "  CPU fast / default")
+    for name in problems:
+        dat = scipy.io.loadmat(root / f"{name}.mat")
+        A, B1, B, C1, C, D11, D12, D21 = (np.atleast_2d(dat[k]).astype(float) for k in
+                                          ("A", "B1", "B", "C1", "C", "D11", "D12", "D21"))
+        ny, nu = C.shape[0], B.shape[1]
+        P = control.ss(A, np.hstack([B1, B]), np.vstack([C1, C]),
+                       np.block([[D11, D12], [D21, np.zeros((ny, nu))]]))
+        out = []
+        for opts in ({}, fast):
+            c0 = time.process_time()
+            d = hinfstruct(P, ny, nu, 0, seed=0, **opts)
+            out.append((d.gamma, time.process_time() - c0))
+        (g0, t0_), (g1, t1_) = out
+        ref = REFERENCES[name]
+        print(f"  {name:8s} {nu * ny:5d}  {ref:10.7g}  {g0 / ref:13.7f}  {g1 / ref:10.7f}  "
+              f"{t0_:13.2f}  {t1_:10.2f}  {t1_ / t0_:18.2f}", flush=True)
+
+
 def main():
     paths()
     paper_size()
     compleib()
+    fast_path()
 
 
 if __name__ == "__main__":
