@@ -132,6 +132,19 @@ class GreyboxResult:
                 for n in self.names}
 
 
+def _per_parameter(value, default, flat, names, arg):
+    """One number per calibrated parameter from a scalar or a mapping name -> number (flat name or
+    alias; ``default`` for the names it omits); NaN for a non-scalar, left to the caller's check."""
+    if isinstance(value, Mapping):
+        unknown = set(value) - set(flat) - set(names)
+        if unknown:
+            raise ValueError(f"greybox_identify: {arg} names {sorted(unknown)} are not calibrated "
+                             f"parameters")
+        return np.array([float(value.get(n, value.get(a, default)))
+                         for n, a in zip(flat, names, strict=True)])
+    return np.full(len(flat), float(value) if np.isscalar(value) else np.nan)
+
+
 def _check_inputs(G_exp, names, bounds, epsilon, shift, prior, prior_weight, basis_params,
                   n_modes):
     fname = "greybox_identify"
@@ -152,13 +165,7 @@ def _check_inputs(G_exp, names, bounds, epsilon, shift, prior, prior_weight, bas
                              f"{list(terms.parameters)}")
     if len(set(flat)) != len(flat):
         raise ValueError(f"{fname}: parameters must be distinct, got {names!r}")
-    if isinstance(bounds, Mapping):
-        unknown = set(bounds) - set(flat) - set(names)
-        if unknown:
-            raise ValueError(f"{fname}: bounds names {sorted(unknown)} are not calibrated parameters")
-        rel = np.array([float(bounds.get(n, bounds.get(a, 0.3))) for n, a in zip(flat, names, strict=True)])
-    else:
-        rel = np.full(len(flat), float(bounds) if np.isscalar(bounds) else np.nan)
+    rel = _per_parameter(bounds, 0.3, flat, names, "bounds")
     if not np.all((rel > 0) & (rel < 1)):
         raise ValueError(f"{fname}: bounds must be a relative half-width in (0, 1) (or a mapping "
                          f"name -> one), got {bounds!r}")
@@ -166,13 +173,7 @@ def _check_inputs(G_exp, names, bounds, epsilon, shift, prior, prior_weight, bas
         raise ValueError(f"{fname}: shift must be a finite shift >= 0 (rad/s), got {shift!r}")
     if not (np.isscalar(prior_weight) and np.isfinite(prior_weight) and prior_weight >= 0):
         raise ValueError(f"{fname}: prior_weight must be a finite number >= 0, got {prior_weight!r}")
-    if isinstance(prior, Mapping):
-        unknown = set(prior) - set(flat) - set(names)
-        if unknown:
-            raise ValueError(f"{fname}: prior names {sorted(unknown)} are not calibrated parameters")
-        sd = np.array([float(prior.get(n, prior.get(a, 0.05))) for n, a in zip(flat, names, strict=True)])
-    else:
-        sd = np.full(len(flat), float(prior) if np.isscalar(prior) else np.nan)
+    sd = _per_parameter(prior, 0.05, flat, names, "prior")
     if not np.all(np.isfinite(sd) & (sd > 0)):
         raise ValueError(f"{fname}: prior must be a positive relative standard deviation (or a "
                          f"mapping name -> one), got {prior!r}")
