@@ -33,7 +33,7 @@ class ModalForm:
     block_slices : tuple of slice
         State indices of each block.
     A, B, C, D : ndarray
-        The matrices of ``system`` (read-only views by name).
+        The matrices of ``system``, by name.
     frequencies_hz, damping, slices
         Aliases of ``natural_frequencies_hz``, ``damping_ratios``, ``block_slices``; with
         ``statespace()`` (= ``system``) they are the names of ``flexreshape.design.modal_form``.
