@@ -109,6 +109,31 @@ def test_robust_phase_reports_channel_norms_that_bound_mu(small):
         assert rs.mu_lower_peak <= rec["scaled_norm"] * (1 + 1e-6)
 
 
+def test_auto_robust_blocks_screen_only_the_blocks_that_limit_the_margin(small):
+    """robust_blocks="auto" screens the real blocks with >= 10 % of robstab-style sensitivity of the
+    performance design; the channels it adds use those blocks and no others."""
+    from flexreshape.analysis.sensitivity import margin_sensitivity
+    from flexreshape.design import design_controller
+    from flexreshape.design.robustness import analysis_frequencies
+
+    kw = dict(alphas=(-1.0, 0.0, 1.0), n_samples=0, max_iter=30, step_iter=15, continuation=(0.5,),
+              lower_bound="none", seed=0)
+    perf = design_controller(small["G_exp"], small["H"], small["W"], **kw)
+    limiting = set()
+    for a in (0.0, 1.0):
+        M = design_closed_loop(small["G_exp"], small["H"], small["W"], perf.controller, a)
+        rs = robust_stability(M, omega=analysis_frequencies([M], n_log=60, n_per_mode=7))
+        sens = margin_sensitivity(M, [rs.critical_frequency])
+        real = {b.name for b in M.blocks if b.kind == "real"}
+        limiting |= {n for n, p in sens.percent.items() if n in real and p >= 10.0}
+    d = design_controller(small["G_exp"], small["H"], small["W"], robust_alphas=(0.0, 1.0),
+                          robust_level=0.05, robust_rounds=1, robust_iter=10, robust_max=2,
+                          robust_blocks="auto", **kw)
+    assert limiting  # the small plant's margin is set by some real block
+    for rec in d.robust_channels:
+        assert set(rec["real_values"]) <= limiting
+
+
 def test_robust_phase_rejects_bad_arguments(small):
     from flexreshape.design import design_controller
 
@@ -120,3 +145,7 @@ def test_robust_phase_rejects_bad_arguments(small):
         design_controller(*args, robust_alphas=(0.0,), robust_level=0.0, **kw)
     with pytest.raises(ValueError, match="design_controller: robust_alphas needs a G_exp"):
         design_controller(small["G"], small["H"], small["W"], robust_alphas=(0.0,), **kw)
+    with pytest.raises(ValueError, match="design_controller: robust_blocks must be None, 'auto'"):
+        design_controller(*args, robust_alphas=(0.0,), robust_blocks="all", **kw)
+    with pytest.raises(ValueError, match="design_controller: robust_blocks must name real blocks"):
+        design_controller(*args, robust_alphas=(0.0,), robust_blocks=("add1",), **kw)

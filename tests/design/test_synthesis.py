@@ -101,7 +101,7 @@ def test_design_artifacts_are_written_with_a_consistent_summary(small, small_des
 
     res = write_design_artifacts(tmp_path, small["G"], small["H"], small["W"], small_design)
     names = sorted(p.split("/")[-1] for p in res["artifacts"])
-    assert names == ["controller.json", "fig11_reference.png", "fig12_controller.png",
+    assert names == ["controller.c", "controller.json", "fig11_reference.png", "fig12_controller.png",
                      "fig13_sensitivity.png"]
     s = res["summary"]
     assert s["gamma"] == small_design.gamma and s["controller_order"] == 4

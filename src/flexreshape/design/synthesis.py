@@ -197,7 +197,39 @@ def _full_order_runs(synth_plant, plant, nmeas, ncon, gtol, runs=3):
             best = (achieved, float(out[0]))
     if best is None:
         raise ValueError("full_order_bound: hinfsyn returned no stabilising controller")
+    if best[0] > best[1] * (1 + 1e-3):
+        best = _verified_level(synth_plant, plant, nmeas, ncon, best)
     return best
+
+
+def _verified_level(synth_plant, plant, nmeas, ncon, best, rtol=1e-2):
+    """Bisection on gamma between SB10AD's reported level and what its controller achieved.
+
+    SB10AD's own bisection can stop at a gamma where its Riccati tests pass spuriously (lightly
+    damped plants; equivalent realisations of one plant gave 0.49-0.68 and central controllers
+    achieving 0.68-2.54). A level counts here only if the central controller SB10AD returns for it
+    (job 4, no optimisation) stabilises ``plant`` and attains it.
+    """
+    Pb = synth_plant
+    n, m, p = Pb.nstates, Pb.ninputs, Pb.noutputs
+    lo, hi = best[1], best[0]
+    achieved = best[0]
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        try:
+            out = slycot.sb10ad(n, m, p, ncon, nmeas, mid, Pb.A, Pb.B, Pb.C, Pb.D, job=4)
+        except Exception:  # slycot raises its own error classes: no controller at this level
+            lo = mid
+            continue
+        CL = plant.lft(control.ss(*out[1:5]), nu=ncon, ny=nmeas)
+        a = np.inf
+        if not CL.nstates or np.max(np.linalg.eigvals(CL.A).real) < 0:
+            a = float(hinf_norm(CL, tol=1e-8)[0])
+        if a <= mid * (1 + 1e-6):
+            hi, achieved = mid, min(achieved, a)
+        else:
+            lo = mid
+    return achieved, best[1]
 
 
 def modal_initial(reference, order: int, n_meas: int, n_con: int, *, damping: float = 0.3,
@@ -243,7 +275,7 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                       stability_alphas: Sequence[float] = (), stability_weight: float = 0.2,
                       robust_alphas: Sequence[float] = (), robust_level: float = 0.9,
                       robust_rounds: int = 2, robust_iter: int = 150, robust_max: int = 6,
-                      verbose: bool = False, progress=None, **hinfstruct_options) -> ReshapingDesign:
+                      robust_blocks=None, verbose: bool = False, progress=None, **hinfstruct_options) -> ReshapingDesign:
     """Tune the structured LPV controller K(alpha) of eq. (23) on the multi-model problem (27).
 
     Parameters
@@ -299,6 +331,15 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         performance design reached. Empty (default): no robust phase.
     robust_level : float in (0, 1]
     robust_rounds, robust_iter, robust_max : int
+    robust_blocks : None, sequence of str, or "auto"
+        The real blocks whose extremes are screened: None every real block of ``G_exp``; names; or
+        ``"auto"``: the real blocks that take at least 10 % of the mu margin sensitivity
+        (:func:`~flexreshape.analysis.sensitivity.margin_sensitivity`, robstab's
+        ``info.Sensitivity``) of the performance design at its critical frequency, at any of the
+        ``robust_alphas``. The constant-D channel is as tight as the complex mu for a block whose
+        worst case sits at one frequency (the first bending mode's frequency; docs/design.md) and
+        far too conservative for others (6.5 against a mu of 1.2), so screening every block
+        spends the design on channels that do not set the margin.
     verbose : bool
     progress : callable(str), optional
         Receives a line per continuation step and every 25 optimiser iterations (the pipeline
@@ -349,6 +390,16 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         if not isinstance(G_exp, UncertainSystem) or not any(b.kind in ("complex", "full")
                                                              for b in G_exp.blocks):
             raise ValueError(f"{who}: robust_alphas needs a G_exp with complex uncertainty blocks")
+        real = [b.name for b in G_exp.blocks if b.kind == "real"]
+        if isinstance(robust_blocks, str):
+            if robust_blocks != "auto":
+                raise ValueError(f"{who}: robust_blocks must be None, 'auto' or a sequence of real "
+                                 f"block names, got {robust_blocks!r}")
+        elif robust_blocks is not None:
+            bad = [n for n in robust_blocks if n not in real]
+            if bad or not len(robust_blocks):
+                raise ValueError(f"{who}: robust_blocks must name real blocks of G_exp {real}, "
+                                 f"got {list(robust_blocks)!r}")
 
     def build(scale):
         plants, plant_alpha, groups, sizes = [], [], [], None
@@ -431,7 +482,8 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
     if len(robust_alphas):
         res, robust = _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, ncon,
                                     order, rng, robust_alphas, robust_level, robust_rounds,
-                                    robust_iter, robust_max, say, verbose, hinfstruct_options)
+                                    robust_iter, robust_max, robust_blocks, say, verbose,
+                                    hinfstruct_options)
     per_alpha = np.array([np.max(res.gammas[g]) for g in groups])
     lb = np.full(grid.size, np.nan)
     reported = np.full(grid.size, np.nan)
@@ -455,8 +507,31 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                            time.perf_counter() - t0, robust)
 
 
+def _limiting_real_blocks(G_exp, reference, weights, K, alphas, say, threshold: float = 10.0) -> list:
+    """Real blocks with at least ``threshold`` % of the mu margin sensitivity at some alpha."""
+    from flexreshape.analysis import robust_stability
+    from flexreshape.analysis.sensitivity import margin_sensitivity
+
+    from .robustness import analysis_frequencies, design_closed_loop
+
+    real = {b.name for b in G_exp.blocks if b.kind == "real"}
+    names: dict = {}
+    for a in alphas:
+        M = design_closed_loop(G_exp, reference, weights, K, float(a))
+        if np.max(np.linalg.eigvals(M.nominal().A).real) >= 0:
+            continue  # no margin to share out: the nominal loop itself is unstable
+        rs = robust_stability(M, omega=analysis_frequencies([M], n_log=60, n_per_mode=7))
+        sens = margin_sensitivity(M, [rs.critical_frequency])
+        for n, p in sens.percent.items():
+            if n in real and p >= threshold:
+                names[n] = max(names.get(n, 0.0), p)
+        say(f"  alpha {float(a):+g}: mu {np.max(rs.mu_upper):.4g} at "
+            f"{rs.critical_frequency / 2 / np.pi:.4g} Hz; limiting {sens.dominant(3)}")
+    return sorted(names, key=lambda n: -names[n])
+
+
 def _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, ncon, order, rng,
-                  robust_alphas, level, rounds, n_iter, n_max, say, verbose, options):
+                  robust_alphas, level, rounds, n_iter, n_max, blocks, say, verbose, options):
     """Rounds of screening, D fitting and re-tuning with complex-channel plants (R1)."""
     from .robust_channels import (
         channel_loop,
@@ -470,10 +545,15 @@ def _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, nc
     gamma_nom = float(res.gamma)
     scale = gamma_nom / level
     chosen, records = [], ()
+    if isinstance(blocks, str):
+        blocks = _limiting_real_blocks(G_exp, reference, weights, res.controller, r_alphas, say)
+        say(f"robust blocks from the margin sensitivity: {blocks}")
+        if not blocks:
+            return res, records
     for rnd in range(int(rounds)):
         K = res.controller
         found = screen_real_samples(G_exp, reference, weights, K, r_alphas, level=level,
-                                    nmeas=nmeas, ncon=ncon)
+                                    names=blocks, nmeas=nmeas, ncon=ncon)
         known = [(a, tuple(sorted(v.items()))) for a, v in chosen]
         new = [(a, v) for g, a, v in found if (a, tuple(sorted(v.items()))) not in known
                and np.isfinite(g)]
