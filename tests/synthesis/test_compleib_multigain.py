@@ -13,8 +13,8 @@ references are computed here by methods that share nothing with hinfstruct's opt
    lower bound of another kind: the full-information optimum (``u`` may use ``x`` and ``w``; a
    static ``u = K C2 x`` is one such law), from the stabilising solution of the ``X_inf``
    Riccati equation (scipy) by bisection (Zhou, Doyle & Glover 1996, ch. 16).
-   Where the two bounds meet the order-0 value (HF2D_IS7, HF2D_IS8, AC2) they certify that it is
-   the global optimum.
+   Where the two bounds meet the order-0 value (AC2, HF2D_IS7, HF2D_IS8, PSM) they certify that
+   it is the global optimum.
 2. **A second global method.** A scrambled Sobol sample of 256 gains ``K = 10^s u`` (``u``
    uniform on the unit sphere of the ``nu * ny`` gain space, ``s`` uniform in [-3, 3]); the
    closed loop of each is formed from the plant matrices, unstable ones count as ``+inf``; the 8
@@ -22,7 +22,7 @@ references are computed here by methods that share nothing with hinfstruct's opt
    ``AB13DD``, tolerance 1e-10), the 2 best of them again by restarted Nelder-Mead.
    Derivative-free, one global sample, no use of hinfstruct's subgradients or starts.
 
-Problems: 4 to 9 gains, at most 5 states, chosen where the Sobol polish ends at a finite gain
+Problems: 4 to 9 gains, at most 7 states, chosen where the Sobol polish ends at a finite gain
 (interior minimiser). REA1, HE2 (and DIS2, NN8, REA2, not tested) have their best values at
 gains ``|K| > 1e3`` that keep falling as ``|K|`` grows (an infimum at infinity, as HE1): there
 only the lower bound is tested. FS (3 gains) has no stabilising static gain in 4096 Sobol points.
@@ -49,11 +49,11 @@ from test_hinfstruct import riccati_optimum
 from flexreshape.analysis import hinf_norm
 from flexreshape.synthesis import hinfstruct
 
-LOWER_BOUND = ["AC2", "AC15", "HE2", "HF2D_IS7", "HF2D_IS8", "MFP", "NN15", "REA1"]
+LOWER_BOUND = ["AC2", "AC15", "HE2", "HF2D_IS7", "HF2D_IS8", "MFP", "NN15", "PSM", "REA1"]
 # the full-information Riccati bound needs (A, B2, C1, D12) without imaginary-axis zeros; AC2
 # has such zeros (no stabilising X_inf at any gamma below 179, while its full-order optimum is 0.11)
 RICCATI = [name for name in LOWER_BOUND if name != "AC2"]
-CERTIFIED = ["AC2", "HF2D_IS7", "HF2D_IS8"]        # order-0 value = full-order optimum
+CERTIFIED = ["AC2", "HF2D_IS7", "HF2D_IS8", "PSM"]  # order-0 value = full-order optimum
 SOBOL = ["AC15", "MFP", "NN15"]                     # interior minimisers
 # relative accuracy of the SDP's gamma (measured against the DGKF Riccati optimum: <= 1.6e-5)
 LMI_RTOL = 1e-4
@@ -141,7 +141,7 @@ def _nelder_mead(fun, x, maxfev):
 def sobol_global_minimum(m, n_points=256, box=(-3.0, 3.0), n_short=8, n_long=2, rounds=3, seed=0):
     """Sobol sample of gains, Nelder-Mead polish of the best stabilising ones (module docstring).
 
-    Returns (gamma, K, number of stabilising sample points)."""
+    Returns (gamma, K, number of stabilising sample points); ``(inf, None, 0)`` if none is."""
     nu, ny = m[2].shape[1], m[4].shape[0]
     k = nu * ny
     u = scipy.stats.qmc.Sobol(k + 1, scramble=True, seed=seed).random(n_points)
@@ -164,7 +164,7 @@ def sobol_global_minimum(m, n_points=256, box=(-3.0, 3.0), n_short=8, n_long=2, 
                 break
             value, x = r.fun, r.x
         best = min(best, (value, x), key=lambda t: t[0])
-    return best[0], best[1].reshape(nu, ny), stabilising.size
+    return best[0], None if best[1] is None else best[1].reshape(nu, ny), stabilising.size
 
 
 @functools.cache
