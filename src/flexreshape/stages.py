@@ -244,8 +244,14 @@ def design_stage(ctx: Context) -> dict:
         ny, nu = G_exp.shape
         opts["initial"] = LPVStateSpace(*modal_initial(ref, 6, ny, nu, damping=0.3,
                                                        rng=ctx.config["seed"]))
-        # The robust-stability channels (design_controller's robust_alphas) stay off: in the full
-        # run they took the mu peak from 3.34 to 2.14 but gamma from 1.56 to 4.02 (docs/design.md)
+        # Requirement R1 (robust stability, eq. 27): complex-uncertainty channels at the extremes
+        # of the real blocks that limit the mu margin (robust_blocks="auto": the first bending
+        # mode's frequency on the twin), D refitted every round. Screening every real block with
+        # a constant D took gamma from 1.56 to 4.02; restricted to the limiting block, mu went
+        # from 1.23 to 0.97 for gamma 1.44 -> 1.90 at level 0.8 (docs/design.md).
+        opts.update(robust_alphas=(-0.5, 0.0, 0.5, 1.0), robust_blocks="auto",
+                    robust_level=ctx.config.get("robust_level", 0.8), robust_rounds=3,
+                    robust_iter=150, robust_max=8)
     ctx.log(f"    reference model with {ref.repetitions} alpha repetitions; tuning K(alpha) "
             f"({'quick' if quick else 'full'} settings)")
     def say(msg):

@@ -35,6 +35,34 @@ def test_d_scaling_reaches_the_closed_form_of_an_antidiagonal_loop():
     assert d[1] / d[0] == pytest.approx(np.sqrt(a / b), rel=1e-3)
 
 
+def test_d_scaling_passes_never_get_worse_and_the_polish_reaches_the_minimax():
+    """T = [[0, x], [y, 0]] with x and y resonant at different frequencies: a D fitted at the
+    unscaled peak (x's resonance) leaves a higher peak at y's. With constant D the best
+    achievable is sqrt(||x|| ||y||) (closed form), a lower bound for every pass."""
+    def res(f_hz, zeta, k):
+        w = 2 * np.pi * f_hz
+        return control.ss(control.tf([k * w * w], [1, 2 * zeta * w, w * w]))
+    x, y = res(10.0, 0.01, 1.0), res(40.0, 0.02, 1.0)
+    T = control.append(x, y)
+    T = control.ss(T.A, T.B[:, ::-1], T.C, T.D[:, ::-1])  # [[0, x], [y, 0]]: w1 -> z2, w2 -> z1
+    one = d_scaling(T, passes=1)
+    more = d_scaling(T, passes=6)
+    polished = d_scaling(T, passes=1, polish=True)
+    bound = np.sqrt(hinf_norm(x)[0] * hinf_norm(y)[0])
+    # pointwise optima alternate between the two peaks: no pass improves on D = I here ...
+    assert more[1] <= one[1] * (1 + 1e-9)
+    assert one[1] > 1.4 * bound
+    # ... the minimax polish reaches the closed form
+    assert polished[1] == pytest.approx(bound, rel=1e-3)
+    assert polished[1] >= bound * (1 - 1e-6)
+    # a previous scaling is never lost
+    d_star = np.array([1.0, np.sqrt(hinf_norm(x)[0] / hinf_norm(y)[0])])
+    seeded = d_scaling(T, d0=d_star, passes=1)
+    assert seeded[1] == pytest.approx(bound, rel=1e-4)
+    with pytest.raises(ValueError, match="d_scaling: d0 must hold 2 positive numbers"):
+        d_scaling(T, d0=[1.0, -1.0])
+
+
 def test_scaled_channel_norm_bounds_mu_at_the_fixed_real_values(small):
     # small gain with D: mu over the complex blocks (at the fixed real values) <= ||D T D^-1||
     K = _controller()

@@ -132,12 +132,19 @@ def scaled(T: control.StateSpace, d, w_sizes, z_sizes) -> control.StateSpace:
     return control.ss(T.A, T.B / dw[None, :], dz[:, None] * T.C, dz[:, None] * T.D / dw[None, :])
 
 
-def d_scaling(T: control.StateSpace, w_sizes=None, z_sizes=None) -> tuple[np.ndarray, float, float]:
+def d_scaling(T: control.StateSpace, w_sizes=None, z_sizes=None, *, d0=None,
+              passes: int = 4, polish: bool = False) -> tuple[np.ndarray, float, float]:
     """Constant block-scalar scaling of the closed loop ``w -> z`` of complex (full) blocks.
 
-    ``D = diag(d_j I)`` minimises ``sigma_max(D_z T(j w_p) D_w^-1)`` at the peak frequency ``w_p``
-    of ``||T||_inf`` (the complex mu upper bound there; Nelder-Mead on ``log d`` with ``d_1 = 1``),
-    and the scaled H-infinity norm is then computed over all frequencies.
+    ``D = diag(d_j I)`` minimises ``sigma_max(D_z T(j w_p) D_w^-1)`` at a peak frequency ``w_p``
+    (the complex mu upper bound there; Nelder-Mead on ``log d`` with ``d_1 = 1``). The first
+    ``w_p`` is the peak of ``||T||_inf`` (or of the loop scaled by ``d0``); each further pass moves
+    ``w_p`` to the peak of the loop scaled by the best D so far and re-optimises there, since a D
+    fitted at the unscaled peak can leave a higher peak elsewhere. The smallest scaled H-infinity
+    norm found is returned, so the result never exceeds that of ``d0`` or of one pass. Pointwise
+    optima at single frequencies can alternate between two peaks without approaching the minimax
+    D; ``polish`` then minimises the scaled H-infinity norm itself over ``log d`` (Nelder-Mead,
+    one Hamiltonian norm per evaluation).
 
     Parameters
     ----------
@@ -145,6 +152,12 @@ def d_scaling(T: control.StateSpace, w_sizes=None, z_sizes=None) -> tuple[np.nda
         ``n_z x n_w`` closed loop.
     w_sizes, z_sizes : sequence of int, optional
         Per block, its ``w`` and ``z`` sizes (default: scalar blocks, ``T`` square).
+    d0 : array_like, optional
+        A previous scaling (e.g. the last design round's), a candidate and the first start.
+    passes : int
+        Peak-frequency passes (>= 1).
+    polish : bool
+        Minimise ``||D_z T D_w^-1||_inf`` over D from the best pass (a few hundred norms).
 
     Returns
     -------
@@ -162,17 +175,43 @@ def d_scaling(T: control.StateSpace, w_sizes=None, z_sizes=None) -> tuple[np.nda
     nb = len(w_sizes)
     if nb == 1:
         return np.ones(1), float(g), float(g)
-    Tw = np.asarray(T(1j * wp)).reshape(T.noutputs, T.ninputs)
+    best_d, best = np.ones(nb), float(g)
+    if d0 is not None:
+        d0 = np.asarray(d0, dtype=float).ravel()
+        if d0.size != nb or not np.all(np.isfinite(d0)) or np.any(d0 <= 0):
+            raise ValueError(f"d_scaling: d0 must hold {nb} positive numbers, got {d0!r}")
+        d0 = d0 / d0[0]
+        g0, wp = hinf_norm(scaled(T, d0, w_sizes, z_sizes))
+        if g0 < best:
+            best_d, best = d0, float(g0)
+    x = np.log(best_d[1:])
+    for _ in range(max(1, int(passes))):
+        Tw = np.asarray(T(1j * wp)).reshape(T.noutputs, T.ninputs)
 
-    def f(x):
-        e = np.exp(np.r_[0.0, x])
-        dz, dw = np.repeat(e, z_sizes), np.repeat(e, w_sizes)
-        return np.linalg.norm(dz[:, None] * Tw / dw[None, :], 2)
+        def f(x, Tw=Tw):
+            e = np.exp(np.r_[0.0, x])
+            dz, dw = np.repeat(e, z_sizes), np.repeat(e, w_sizes)
+            return np.linalg.norm(dz[:, None] * Tw / dw[None, :], 2)
 
-    r = so.minimize(f, np.zeros(nb - 1), method="Nelder-Mead",
-                    options={"xatol": 1e-5, "fatol": 1e-9, "maxiter": 400 * nb})
-    d = np.exp(np.r_[0.0, r.x])
-    return d, float(hinf_norm(scaled(T, d, w_sizes, z_sizes))[0]), float(g)
+        r = so.minimize(f, x, method="Nelder-Mead",
+                        options={"xatol": 1e-5, "fatol": 1e-9, "maxiter": 400 * nb})
+        d = np.exp(np.r_[0.0, r.x])
+        gd, wp_new = hinf_norm(scaled(T, d, w_sizes, z_sizes))
+        if gd < best:
+            best_d, best = d, float(gd)
+        # stop when the peak of the scaled loop is where D was fitted: another pass changes nothing
+        if gd <= r.fun * (1 + 1e-6):
+            break
+        x, wp = np.log(best_d[1:]), wp_new
+    if polish:
+        def h(x):
+            return float(hinf_norm(scaled(T, np.exp(np.r_[0.0, x]), w_sizes, z_sizes), tol=1e-6)[0])
+
+        r = so.minimize(h, np.log(best_d[1:]), method="Nelder-Mead",
+                        options={"xatol": 1e-4, "fatol": 1e-7 * best, "maxiter": 150 * nb})
+        if r.fun < best:
+            best_d, best = np.exp(np.r_[0.0, r.x]), float(r.fun)
+    return best_d, best, float(g)
 
 
 def pad_channels(P: control.StateSpace | None, n_w: int, n_z: int, n_dist: int, n_perf: int,

@@ -544,7 +544,7 @@ def _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, nc
     r_alphas = np.asarray(robust_alphas, dtype=float).ravel()
     gamma_nom = float(res.gamma)
     scale = gamma_nom / level
-    chosen, records = [], ()
+    chosen, records, last_d = [], (), {}
     if isinstance(blocks, str):
         blocks = _limiting_real_blocks(G_exp, reference, weights, res.controller, r_alphas, say)
         say(f"robust blocks from the margin sensitivity: {blocks}")
@@ -571,7 +571,10 @@ def _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, nc
         extra, ds = [], []
         for ch in channels:
             T = channel_loop(ch, K.at(ch.alpha), nmeas, ncon)
-            d, _, _ = d_scaling(T, ch.w_sizes, ch.z_sizes)
+            key = (ch.alpha, tuple(sorted(ch.real_values.items())))
+            # the last round's D is a candidate: refitting at a new peak alone can come out worse
+            d, _, _ = d_scaling(T, ch.w_sizes, ch.z_sizes, d0=last_d.get(key), polish=True)
+            last_d[key] = d
             ds.append(d)
             extra.append(_balanced(pad_channels(None, n_w, n_z, n_dist, n_perf, nmeas, ncon,
                                                 channel=ch, d=d, scale=scale)))
