@@ -7,7 +7,7 @@ references are computed here by methods that share nothing with hinfstruct's opt
    no order-0 closed loop can beat ``gamma_full = inf ||F_l(P, K)||_inf`` over all controllers of
    the plant's order. ``control.hinfsyn`` (SLICOT ``SB10AD``) cannot give it: every problem here
    has ``D21 = 0`` (a singular problem). It is computed from the Gahinet-Apkarian linear matrix
-   inequalities (Gahinet & Apkarian 1994, Thm. 4.3; Iwasaki & Skelton 1994), which need no rank
+   inequalities (Gahinet & Apkarian 1994; Iwasaki & Skelton 1994), which need no rank
    condition, as one semidefinite program (cvxpy, Clarabel) that minimises gamma. The LMI code is
    checked against the DGKF Riccati optimum on regular plants, and on COMPleib against a second
    lower bound of another kind: the full-information optimum (``u`` may use ``x`` and ``w``; a
@@ -93,7 +93,7 @@ def full_information_feasible(m, gamma):
 
     The condition is a stabilising solution ``X >= 0`` of
     ``A'X + XA + C1'C1 - (X B + S) R^-1 (B'X + S') = 0`` with ``B = [B1 B2]``,
-    ``R = diag(-gamma^2 I, D12'D12)``, ``S = [0, C1'D12]`` (Zhou, Doyle & Glover, Thm. 16.9 with the
+    ``R = diag(-gamma^2 I, D12'D12)``, ``S = [0, C1'D12]`` (Zhou, Doyle & Glover, ch. 16, with the
     cross term); checked: closed-loop Hamiltonian feedback stable, residual small, ``X >= 0``.
     """
     A, B1, B2, C1, _, D11, D12, _ = m
