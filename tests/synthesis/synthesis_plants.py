@@ -6,7 +6,7 @@ import control
 import numpy as np
 import scipy.io
 
-# the four COMPleib problems the tests use, copied from COMPleib 1.1 (Leibfritz 2004; data/compleib/SOURCE.md)
+# the COMPleib problems the tests use, copied from COMPleib 1.1 (Leibfritz 2004; data/compleib/SOURCE.md)
 COMPLEIB = Path(__file__).parent / "data" / "compleib"
 
 

@@ -3,7 +3,7 @@
 import control
 import numpy as np
 import pytest
-from synthesis_plants import random_plant
+from synthesis_plants import compleib_plant, random_plant
 
 from flexreshape.synthesis import TunableStateSpace, hinfstruct
 
@@ -71,3 +71,22 @@ def test_initial_controller_of_wrong_order_names_hinfstruct(plant):
     K = control.ss(-np.eye(2), np.ones((2, 1)), np.ones((1, 2)), [[0.0]])
     with pytest.raises(ValueError, match="hinfstruct: initial does not fit.*order 1"):
         hinfstruct(plant, 1, 1, 1, initial=K)
+
+
+def test_a_plant_no_static_gain_stabilises_gives_a_clear_error_not_an_overflow():
+    """COMPleib FS has no stabilising static output feedback in 4096 Sobol points (docs/synthesis.md):
+    the stabilisation phase's runaway steps overflowed the closed-loop matrices and eigvals raised
+    LinAlgError; now the overflowed points are infeasible and hinfstruct says what failed."""
+    P, ny, nu = compleib_plant("FS")
+    with pytest.raises(RuntimeError, match="hinfstruct: none of the 1 starts found a controller"):
+        hinfstruct(P, ny, nu, 0, starts=1, seed=0)
+
+
+def test_rea3_minimax_phase_survives_overflowing_gradients_and_agrees_with_plain_bfgs():
+    """COMPleib REA3 at order 0: the hybrid (BFGS then minimax) path crashed on a non-finite local
+    model; plain nonsmooth BFGS is the second method it must agree with."""
+    P, ny, nu = compleib_plant("REA3")
+    hyb = hinfstruct(P, ny, nu, 0, starts=4, seed=0)
+    ref = hinfstruct(P, ny, nu, 0, starts=4, seed=0, method="bfgs")
+    assert np.isfinite(hyb.gamma) and np.all(hyb.spectral_abscissas < 0)
+    assert hyb.gamma <= ref.gamma * (1 + 1e-4)

@@ -208,7 +208,13 @@ def abscissa_gradient(plant: AugmentedPlant, Acl):
     x, y = vr[:, k], vl[:, k]
     p = plant.B2bar.T @ y.conj()
     q = plant.C2bar @ x
-    G = np.real(p[:, None] * q[None, :] / (y.conj() @ x))
+    # at a defective (non-derogatory double) eigenvalue y^H x vanishes and the derivative is
+    # unbounded; a floor keeps a finite steepest-ascent direction of the right sign instead of inf
+    yx = y.conj() @ x
+    floor = 1e-10 * np.linalg.norm(x) * np.linalg.norm(y)
+    if abs(yx) < floor:
+        yx = floor if yx == 0 else floor * yx / abs(yx)
+    G = np.real(p[:, None] * q[None, :] / yx)
     return float(w[k].real), G
 
 

@@ -93,7 +93,9 @@ def simplex_qp(Q: np.ndarray, c: np.ndarray, *, tol: float = 1e-12, max_iter: in
         if np.all(target >= -1e-15):
             lam[:] = 0.0
             lam[W] = np.maximum(target, 0.0)
-            lam /= lam.sum()
+            total = lam.sum()
+            # a degenerate working-set solve (all weights clipped) keeps the hull's centre
+            lam[W] = lam[W] / total if total > 0 and np.isfinite(total) else 1.0 / nw
             grad = Q @ lam + c
             level = float(grad[W] @ lam[W])      # the common reduced gradient on the support
             j = int(np.argmin(grad))
@@ -199,6 +201,10 @@ def minimax(problem, x0: np.ndarray, *, max_iter: int = 200, ftol: float = 1e-6,
                 H = B + mu * np.eye(n)
                 HG = scipy.linalg.cho_solve(scipy.linalg.cho_factor(H), G)
                 Q = G.T @ HG
+                if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(F))):
+                    # gradients overflow far out on a barely stable loop: no model to step on
+                    message = "stopped: the local model is not finite"
+                    break
                 lam = simplex_qp(0.5 * (Q + Q.T), -(F - f))
                 d = -HG @ lam
                 Gd = G.T @ d

@@ -128,8 +128,16 @@ class MultiModelObjective:
             B = S["B1bar"] + S["B2bar"] @ KD
             C = S["C1bar"] + S["D12bar"] @ KC
             D = S["D11"] + S["D12bar"] @ KD
-            absc[idx] = (np.max(np.linalg.eigvals(A).real, axis=-1) if A.shape[-1]
-                         else -np.inf)
+            if not A.shape[-1]:
+                absc[idx] = -np.inf
+            else:
+                # a runaway line-search step can overflow the closed-loop matrices: such a point is
+                # infeasible (abscissa +inf), not an error of the eigenvalue solver
+                ok = np.all(np.isfinite(A), axis=(-2, -1))
+                a = np.full(len(idx), np.inf)
+                if ok.any():
+                    a[ok] = np.max(np.linalg.eigvals(A[ok]).real, axis=-1)
+                absc[idx] = a
             for j, i in enumerate(idx):
                 Acl[i], Bcl[i], Ccl[i], Dcl[i] = A[j], B[j], C[j], D[j]
         return Acl, Bcl, Ccl, Dcl, absc
@@ -225,6 +233,8 @@ class AbscissaObjective:
     def __call__(self, theta: np.ndarray, bound: float = np.inf):
         Acl, _, _, _, absc = self.obj.closed_loops(theta)
         i = int(np.argmax(absc))
+        if not np.isfinite(absc[i]):
+            return np.inf, None  # overflowed closed loop: reject the step
         a, G = abscissa_gradient(self.obj.plants[i], Acl[i])
         return a, self.obj._pick(G, i)
 
