@@ -193,13 +193,13 @@ class _PerformanceSweep:
             g = self.gam[k]
         self.peak = max(self.peak, g) if np.isfinite(g) else np.inf
 
-    def _solve(self, k, level, x0):
+    def _solve(self, k, level, x0, stop=PASS, maxiter=_SOLVE_ITERS):
         """(gamma(x), x) for the D-G scalings x of mu(M_level(j w_k)); the level rises until finite."""
         sb = self.sb
         for _ in range(6):
             Mg = self.padded[k].copy()
             Mg[sb.nd :, :] /= level
-            beta, x, _ = sb.S.solve(Mg, x0, None, _SOLVE_ITERS, PASS)
+            beta, x, _ = sb.S.solve(Mg, x0, None, maxiter, stop)
             g = sb.gamma(self.padded[k], x)
             if np.isfinite(g):
                 return g, x
@@ -207,21 +207,35 @@ class _PerformanceSweep:
         return np.inf, None
 
     def peak_solve(self, k):
-        """Tight bound at k: the mu test at (1 + _GAP) x the lower bound (raised by 5 % while it fails),
-        then BFGS on gamma(x) from the passing scalings."""
+        """Tight bound at k: the best of two D-G solves of the mu test at (1 + 2 _GAP) x the lower
+        bound, each followed by BFGS on gamma(x).
+
+        One solve is warm-started from the scalings at hand and stops as soon as it passes (the level
+        is raised by 5 % while it fails), the other starts cold (Osborne) and runs its full budget
+        into the interior of the feasible set. Both are needed: on the pipeline's loops either can
+        stall several percent above the other (measured on M(alpha = -1), e_p, 63.92 rad/s: warm
+        1.027, cold 0.988 x the lower bound; at 63.58 rad/s: warm 1.020, cold 1.008), because BFGS on
+        gamma(x) started on the boundary of a level set crawls along it, and the mu solver's
+        smoothing continuation from a start far from its optimum does not always reach it.
+        """
         level = max(self.level, (1.0 + 2.0 * _GAP) * self.floor)
-        g, x = self._solve(k, level, self.x[k])
-        for _ in range(_LEVEL_STEPS):
-            if g <= level:
-                break
-            level *= 1.05
-            g_new, x_new = self._solve(k, level, x)
-            if g_new < g:
-                g, x = g_new, x_new
-        if x is not None:
-            g, x = self.sb.minimise(self.padded[k], x, _PEAK_ITERS)
-        if g < self.gam[k]:
-            self.gam[k], self.x[k] = g, x
+        Mp = self.padded[k]
+        best_g, best_x = self.gam[k], self.x[k]
+        for x0, stop in ((self.x[k], PASS), (None, 0.0)):
+            g, x = self._solve(k, level, x0, stop)
+            lv = level
+            for _ in range(_LEVEL_STEPS):
+                if g <= lv or stop == 0.0:
+                    break
+                lv *= 1.05
+                g_new, x_new = self._solve(k, lv, x, stop)
+                if g_new < g:
+                    g, x = g_new, x_new
+            if x is not None:
+                g, x = self.sb.minimise(Mp, x, _PEAK_ITERS)
+            if g < best_g:
+                best_g, best_x = g, x
+        self.gam[k], self.x[k] = best_g, best_x
         self.peak = max(self.peak, self.gam[k])
 
     def polish(self, n_max=_N_POLISH):
