@@ -1,49 +1,40 @@
-"""Worst-case gains (``wcgain``) on the pipeline's closed loops M(alpha): new path against the old one.
+"""Worst-case gains (``wcgain``) on the pipeline's closed loops M(alpha): this tree against an older one.
 
 The analyze stage needs eight cases: channels e_p and e_u1, epsilon 0.5 and 1, alpha -1 and 1, on the
-coarse worst-case grid of ``analyze_design`` (30 log points + 3 per lightly damped pole, 338 points on
-the full run). For each case the benchmark prints the time of ``worst_case_gain``, its bounds, their
-ratio and whether the upper bound is certified at all frequencies. The reference is the previous
-implementation (per-frequency bisection of the robust-performance mu test), loaded from the git
-history of ``src/flexreshape/analysis/worst_case.py`` and run in the same process on the first
-``FLEXRESHAPE_BENCH_OLD_CASES`` cases (default 1: it takes minutes per case; 0 skips it).
+coarse worst-case grid of ``analyze_design`` (30 log points + 3 per lightly damped pole). For each case
+the benchmark prints the CPU time of ``worst_case_gain``, its bounds, their ratio and whether the upper
+bound is certified at all frequencies, for the working tree ("new") and for the package as it was at
+``FLEXRESHAPE_BENCH_OLD`` (default ``15a5bac``, the end of session 3: closed-form skewed-mu bound with a
+dense BFGS; ``git archive`` of ``src/flexreshape`` into a temporary directory). Both run in worker
+subprocesses of the same benchmark run, one case at a time, alternating which goes first, so they see
+the same load; the CPU time is measured inside the worker around the ``worst_case_gain`` call only.
 
-The loops come from a full ``make reproduce`` run directory (``FLEXRESHAPE_BENCH_RUN``, default
-``/tmp/s2final2``); without one the benchmark says so and stops. Timings depend on the load of the
-shared 2-core machine (printed); run with one BLAS thread (``OPENBLAS_NUM_THREADS=1``).
-Usage: ``python -m benchmarks wcgain``.
+The loops come from full ``make reproduce`` run directories (``FLEXRESHAPE_BENCH_RUN``, comma-separated;
+default ``/tmp/s3/full4`` (32 uncertainty channels: 14 real scalars repeated twice, 4 complex) and
+``/tmp/s2final2`` (52 channels: two 10-fold repeated real scalars, 12 repeated twice, 4 complex));
+directories without models are skipped. ``FLEXRESHAPE_BENCH_CASES`` selects case indices (0-7, default
+all). Timings depend on the load of the shared 2-core machine (printed); the workers run with one BLAS
+thread. Usage: ``python -m benchmarks wcgain``.
 """
 
+import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
-import types
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-OLD_COMMIT = "878de4c^"  # the last version with per-frequency bisection
+OLD_COMMIT = os.environ.get("FLEXRESHAPE_BENCH_OLD", "15a5bac")
 CASES = [(ch, e, a) for ch in ("p", "u1") for e in (1.0, 0.5) for a in (-1.0, 1.0)]
-
-
-def _old_worst_case_gain():
-    """The previous ``worst_case_gain`` from git, as a function (None when git has no history)."""
-    try:
-        src = subprocess.run(
-            ["git", "show", f"{OLD_COMMIT}:src/flexreshape/analysis/worst_case.py"],
-            cwd=ROOT, capture_output=True, text=True, check=True,
-        ).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    mod = types.ModuleType("worst_case_bisection")
-    sys.modules[mod.__name__] = mod  # dataclasses look their module up there
-    exec(compile(src, "worst_case_bisection.py", "exec"), mod.__dict__)  # noqa: S102
-    return mod.worst_case_gain
+RUNS = "/tmp/s3/full4,/tmp/s2final2"
 
 
 def pipeline_cases(run_dir):
+    """Performance channels of the pipeline's loops at alpha = -1, 1 and the worst-case grid."""
     from flexreshape import stages
     from flexreshape.design.robustness import (
         analysis_frequencies,
@@ -68,45 +59,112 @@ def pipeline_cases(run_dir):
     return chans, w_wc
 
 
-def _report(tag, t, cpu, r):
-    ratio = r.upper / r.lower if np.isfinite(r.upper) and r.lower > 0 else float("nan")
-    return (f"{tag}: {t:7.1f} s wall, {cpu:7.1f} s CPU, bounds [{r.lower:.5g}, {r.upper:.5g}] (upper/lower {ratio:.4f}), "
-            f"fully certified {r.fully_certified}, critical {r.critical_frequency:.4f} rad/s, "
-            f"{r.omega.size} points")
+def _worker(run_dir, index):
+    """Run one case with whatever ``flexreshape`` is first on sys.path; print one JSON line.
+
+    ``index`` 0-7 is a worst-case gain case; "rs-1" / "rs+1" is ``robust_stability`` of the loop at
+    alpha = -1 / +1 (default grid, interval certificate), as the analyze stage calls it.
+    """
+    from flexreshape.analysis import robust_stability, worst_case_gain
+    from flexreshape.design.robustness import scale_uncertainty
+
+    chans, w_wc = pipeline_cases(run_dir)
+    if isinstance(index, str):
+        C = chans[("p", float(index[2:]))]
+        c0 = time.process_time()
+        r = robust_stability(C)
+        cpu = time.process_time() - c0
+        print("RESULT " + json.dumps(dict(cpu=cpu, lower=r.margin_lower, upper=r.margin_upper,
+                                          full=bool(r.fully_certified), n=int(r.omega.size))),
+              flush=True)
+        return
+    ch, e, a = CASES[index]
+    C = scale_uncertainty(chans[(ch, a)], e)
+    c0 = time.process_time()
+    r = worst_case_gain(C, w_wc)
+    cpu = time.process_time() - c0
+    info = dict(cpu=cpu, lower=r.lower, upper=r.upper, full=bool(r.fully_certified),
+                wc=r.critical_frequency, n=int(r.omega.size), grid=int(w_wc.size),
+                states=int(C.M.nstates), nz=int(C.nz), blocks=len(C.blk))
+    print("RESULT " + json.dumps(info), flush=True)
+
+
+def _run(src, run_dir, index):
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
+               PYTHONPATH=os.pathsep.join([str(src), str(ROOT)]))
+    out = subprocess.run([sys.executable, "-c",
+                          "import sys; from benchmarks.bench_wcgain import _worker; "
+                          f"_worker({str(run_dir)!r}, {index!r})"],
+                         env=env, capture_output=True, text=True, cwd=ROOT)
+    for line in out.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    raise RuntimeError(f"worker failed on {run_dir} case {index}:\n{out.stderr[-2000:]}")
+
+
+def _old_tree(tmp):
+    """``src`` of the package at OLD_COMMIT, extracted into tmp (None when git has no history)."""
+    try:
+        tar = subprocess.run(["git", "archive", OLD_COMMIT, "src/flexreshape"], cwd=ROOT,
+                             capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=tar, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return Path(tmp) / "src"
+
+
+def _fmt(r):
+    ratio = r["upper"] / r["lower"] if np.isfinite(r["upper"]) and r["lower"] > 0 else float("nan")
+    return (f"{r['cpu']:6.1f} s CPU [{r['lower']:.6g}, {r['upper']:.6g}] ({ratio:.4f}) "
+            f"{'certified' if r['full'] else 'not certified'}, {r['n']} points")
 
 
 def main():
-    from flexreshape.analysis import worst_case_gain
-    from flexreshape.design.robustness import scale_uncertainty
-
-    run_dir = os.environ.get("FLEXRESHAPE_BENCH_RUN", "/tmp/s2final2")
-    if not (Path(run_dir) / "models" / "G_exp.npz").exists():
-        print(f"no full-run models in {run_dir} (set FLEXRESHAPE_BENCH_RUN): nothing to measure")
+    runs = [r for r in os.environ.get("FLEXRESHAPE_BENCH_RUN", RUNS).split(",")
+            if (Path(r) / "models" / "G_exp.npz").exists()]
+    if not runs:
+        print("no full-run models (set FLEXRESHAPE_BENCH_RUN): nothing to measure")
         return
-    n_old = int(os.environ.get("FLEXRESHAPE_BENCH_OLD_CASES", "1"))
-    old = _old_worst_case_gain() if n_old > 0 else None
-    print(f"load average at start: {os.getloadavg()[0]:.1f} (2 cores)")
-    chans, w_wc = pipeline_cases(run_dir)
-    print(f"worst-case grid: {w_wc.size} frequencies; M: {chans[('p', -1.0)].M.nstates} states, "
-          f"{chans[('p', -1.0)].nz} uncertainty channels, blocks {len(chans[('p', -1.0)].blk)}")
-    total = 0.0
-    for i, (ch, e, a) in enumerate(CASES):
-        C = scale_uncertainty(chans[(ch, a)], e)
-        t0, c0 = time.perf_counter(), time.process_time()
-        r = worst_case_gain(C, w_wc)
-        t, cpu = time.perf_counter() - t0, time.process_time() - c0
-        total += cpu
-        print(_report(f"[{ch:2s} eps {e:g} alpha {a:+g}] new", t, cpu, r), flush=True)
-        if old is not None and i < n_old:
-            t0, c0 = time.perf_counter(), time.process_time()
-            r_old = old(C, w_wc)
-            t_old, cpu_old = time.perf_counter() - t0, time.process_time() - c0
-            print(_report(f"[{ch:2s} eps {e:g} alpha {a:+g}] old", t_old, cpu_old, r_old), flush=True)
-            print(f"  speed-up (CPU) {cpu_old / cpu:.1f}x; new lower / old lower "
-                  f"{r.lower / r_old.lower:.4f}, new upper / old upper {r.upper / r_old.upper:.4f}",
-                  flush=True)
-    # With one BLAS thread the CPU time is what an idle core would take.
-    print(f"eight cases: {total:.1f} s CPU in total (target <= 8 s per case on an idle core)")
+    sel = [int(i) for i in os.environ.get("FLEXRESHAPE_BENCH_CASES", "0,1,2,3,4,5,6,7").split(",")]
+    print(f"load average at start: {os.getloadavg()[0]:.1f} (2 cores); old = {OLD_COMMIT}")
+    with tempfile.TemporaryDirectory() as tmp:
+        old_src = _old_tree(tmp)
+        for run_dir in runs:
+            tot = {"new": 0.0, "old": 0.0}
+            for n, i in enumerate(sel):
+                ch, e, a = CASES[i]
+                order = [("new", ROOT / "src"), ("old", old_src)]
+                if n % 2:
+                    order.reverse()
+                res = {tag: _run(src, run_dir, i) for tag, src in order if src is not None}
+                if n == 0:
+                    r = res["new"]
+                    print(f"{run_dir}: {r['states']} states, {r['nz']} uncertainty channels in "
+                          f"{r['blocks']} blocks, {r['grid']} grid points")
+                for tag in ("new", "old"):
+                    if tag in res:
+                        tot[tag] += res[tag]["cpu"]
+                        print(f"  [e_{ch:2s} eps {e:g} alpha {a:+g}] {tag}: {_fmt(res[tag])}", flush=True)
+                if "old" in res and np.isfinite(res["old"]["upper"]):
+                    o, w = res["old"], res["new"]
+                    print(f"    CPU old/new {o['cpu'] / w['cpu']:.2f}x; upper new/old "
+                          f"{w['upper'] / o['upper']:.5f}; lower new/old {w['lower'] / o['lower']:.5f}",
+                          flush=True)
+            print(f"  total CPU: new {tot['new']:.1f} s, old {tot['old']:.1f} s "
+                  f"(target <= 8 s per bounded case)")
+            if os.environ.get("FLEXRESHAPE_BENCH_RS", "1") == "1":
+                for n, tag_a in enumerate(("rs-1", "rs+1")):
+                    order = [("new", ROOT / "src"), ("old", old_src)]
+                    if n % 2:
+                        order.reverse()
+                    res = {tag: _run(src, run_dir, tag_a) for tag, src in order if src is not None}
+                    for tag in ("new", "old"):
+                        if tag in res:
+                            r = res[tag]
+                            print(f"  [robust_stability alpha {tag_a[2:]}] {tag}: {r['cpu']:6.1f} s CPU, "
+                                  f"margin [{r['lower']:.5g}, {r['upper']:.5g}], "
+                                  f"{'certified' if r['full'] else 'not certified'}, {r['n']} points",
+                                  flush=True)
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
 
 
