@@ -235,7 +235,16 @@ def design_stage(ctx: Context) -> dict:
         # the constraints hold at the frozen grid values only (paper §3.1); with the five grid
         # values alone the loop at alpha = 0.1 came out unstable, so the loops halfway between
         # them are kept stable as well (their performance is not tuned)
-        opts["stability_alphas"] = (-0.75, -0.25, 0.25, 0.75)
+        opts["stability_alphas"] = (-0.875, -0.75, -0.625, -0.375, -0.25, -0.125,
+                                    0.125, 0.25, 0.375, 0.625, 0.75, 0.875)
+        # ... and their coil-voltage (effort) bound at full weight: with it only at the grid
+        # values, a real controller pole passed near s = 0 at alpha = 0.2 (|K(0)| = 1.9e4 V/rad,
+        # mu 1.55 at 1e-4 Hz) in a full run (docs/design.md)
+        opts["stability_effort_weight"] = 1.0
+        # hinfstruct's fast path: numerically minimal closed loops and a warm-started certified
+        # max (0.69-0.87x the CPU on the paper-size benchmark, gammas within the run-to-run
+        # spread; docs/synthesis.md)
+        opts.update(minimal=True, warm_start=True)
         # Start: a stable tridiagonal K0 with its poles at the modes that H(alpha) moves (K1 = 0),
         # on the full alpha grid. On the LPM-identified G_exp of order 14 (seed 0) it reached
         # gamma 1.56 after 300 iterations and 1.435 after 600 (mu peak 3.34 -> 1.52, coil RMS at

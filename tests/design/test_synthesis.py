@@ -93,6 +93,25 @@ def test_bad_inputs_are_rejected(small):
         design_controller(*args, stability_alphas=(0.5, 1.5))
     with pytest.raises(ValueError, match="stability_weight"):
         design_controller(*args, stability_alphas=(0.5,), stability_weight=0.0)
+    with pytest.raises(ValueError, match="design_controller: stability_effort_weight must lie in"):
+        design_controller(*args, stability_alphas=(0.5,), stability_effort_weight=2.0)
+
+
+def test_stability_plants_weigh_tracking_and_effort_separately(small):
+    """The last plant's recorded norm is ||F_l(P, K)|| of the nominal P(0.5) with e_p scaled by
+    stability_weight and e_u by stability_effort_weight (recomputed here from P and K)."""
+    d = design_controller(small["G"], small["H"], small["W"], alphas=(-1.0, 1.0), n_samples=0,
+                          order=2, starts=1, max_iter=10, seed=1, lower_bound="none",
+                          continuation=(), stability_alphas=(0.5,), stability_weight=0.2,
+                          stability_effort_weight=1.0)
+    gp = generalized_plant(small["G"], small["H"], small["W"], alpha=0.5)
+    P = gp.nominal()
+    ny, nu = gp.nmeas, gp.ncon
+    n_p = P.noutputs - ny - nu
+    rows = np.r_[np.full(n_p, 0.2), np.ones(nu), np.ones(ny)]
+    Pw = control.ss(P.A, P.B, rows[:, None] * P.C, rows[:, None] * P.D)
+    cl = Pw.lft(d.controller.at(0.5), nu=nu, ny=ny)
+    assert d.structured.gammas[-1] == pytest.approx(hinf_norm(cl)[0], rel=1e-5)
 
 
 def test_design_artifacts_are_written_with_a_consistent_summary(small, small_design, tmp_path):

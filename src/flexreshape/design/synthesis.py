@@ -273,6 +273,7 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                       continuation=(0.1, 0.25, 0.4, 0.55, 0.7, 0.85), step_iter: int = 150,
                       growth: float = 1.5, lower_bound_runs: int = 3,
                       stability_alphas: Sequence[float] = (), stability_weight: float = 0.2,
+                      stability_effort_weight: float | None = None,
                       robust_alphas: Sequence[float] = (), robust_level: float = 0.9,
                       robust_rounds: int = 2, robust_iter: int = 150, robust_max: int = 6,
                       robust_blocks=None, verbose: bool = False, progress=None, **hinfstruct_options) -> ReshapingDesign:
@@ -320,6 +321,12 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         eq. 27 hold at the frozen grid values only, and an affine K(alpha) tuned on a few of them
         can lose stability in between).
     stability_weight : float in (0, 1]
+    stability_effort_weight : float in (0, 1], optional
+        Factor on the effort outputs ``e_u`` of those plants instead (default: ``stability_weight``).
+        1 keeps the coil-voltage bound, and with it the bias weight's bound on the static gain, at
+        the in-between alphas as well: an affine K(alpha) can have a real pole pass near s = 0
+        between the grid values (|K(0)| = 1.9e4 V/rad at alpha = 0.2 in a full run, mu 1.55 there
+        at 1e-4 Hz, where the grid values had 1.8e3 and 970; docs/design.md).
     robust_alphas : sequence of float in [-1, 1]
         Alphas of the robust-stability phase (requirement R1, :mod:`.robust_channels`): after the
         performance design, each real block of ``G_exp`` is set to the ends of its range in turn,
@@ -381,6 +388,10 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         raise ValueError(f"{who}: stability_alphas must be values in [-1, 1], got {stability_alphas!r}")
     if not (np.isscalar(stability_weight) and 0 < stability_weight <= 1):
         raise ValueError(f"{who}: stability_weight must lie in (0, 1], got {stability_weight!r}")
+    effort_weight = stability_weight if stability_effort_weight is None else stability_effort_weight
+    if not (np.isscalar(effort_weight) and 0 < effort_weight <= 1):
+        raise ValueError(f"{who}: stability_effort_weight must lie in (0, 1], got "
+                         f"{stability_effort_weight!r}")
     r_alphas = np.asarray(robust_alphas, dtype=float).ravel()
     if not np.all(np.isfinite(r_alphas)) or np.any(np.abs(r_alphas) > 1.0):
         raise ValueError(f"{who}: robust_alphas must be values in [-1, 1], got {robust_alphas!r}")
@@ -416,7 +427,9 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         for a in stab_grid:
             P = generalized_plant(G_exp, reference, weights, alpha=float(scale * a), epsilon=epsilon).nominal()
             n_perf = P.noutputs - sizes[0]
-            rows = np.r_[np.full(n_perf, stability_weight), np.ones(sizes[0])]
+            # outputs [e_p (n_perf - ncon); e_u (ncon); y_k (nmeas)]
+            rows = np.r_[np.full(n_perf - sizes[1], stability_weight), np.full(sizes[1], effort_weight),
+                         np.ones(sizes[0])]
             plants.append(_balanced(control.ss(P.A, P.B, rows[:, None] * P.C, rows[:, None] * P.D)))
             plant_alpha.append(float(scale * a))
         return plants, plant_alpha, groups, sizes
