@@ -41,6 +41,7 @@ _NEAR = 1.2  # BFGS on gamma(x) only from scalings this close to the target
 _SOLVE_ITERS = 400
 _LEVEL_STEPS = 6
 _POLISH_TOL = 5e-3
+_TIGHT = 2e-3  # a peak bound this close to the best lower bound gets no second (cold) D-G solve
 _N_POLISH = 6
 _N_UPPER_LOWER = 3  # largest upper bounds that get a lower-bound ascent too
 
@@ -235,6 +236,8 @@ class _PerformanceSweep:
                 g, x = self.sb.minimise(Mp, x, _PEAK_ITERS)
             if g < best_g:
                 best_g, best_x = g, x
+            if best_g <= (1.0 + _TIGHT) * self.floor:
+                break  # within 0.2 % of the best lower bound: nothing left to gain
         self.gam[k], self.x[k] = best_g, best_x
         self.peak = max(self.peak, self.gam[k])
 
