@@ -201,10 +201,10 @@ def _design_inputs(ctx: Context):
                if mf.damping[kept[t.index]] * t.damping_factor < 0.9]
     # the sensor's static bias joins W_n (design.bias_weight): without it the design is free to
     # give K(alpha) a static gain that turns the bias into a constant coil voltage (docs/design.md)
+    # (config "bias_effort_v": the static coil voltage the bias may cause; 0 or None: no bias term)
     effort = ctx.config.get("bias_effort_v", 0.01)
-    bias = _sensor_bias(ctx) if effort else None
-    weights = design_weights(W_n, _ident_rms_v(ctx), bias_rad=bias,
-                             **({"bias_effort_v": effort} if effort else {}))
+    weights = design_weights(W_n, _ident_rms_v(ctx), bias_rad=_sensor_bias(ctx) if effort else None,
+                             bias_effort_v=effort or 0.01)
     return G_exp, G_yu, reference_model(G_yu, targets), weights
 
 
@@ -233,8 +233,8 @@ def design_stage(ctx: Context) -> dict:
         opts["continuation"] = (0.5,)
     else:
         # the constraints hold at the frozen grid values only (paper §3.1); with the five grid
-        # values alone the loop at alpha = 0.1 came out unstable, so the loops halfway between
-        # them are kept stable as well (their performance is not tuned)
+        # values alone the loop at alpha = 0.1 came out unstable, so loops every 0.125 between
+        # them are kept stable as well (their tracking is weighted down by stability_weight)
         opts["stability_alphas"] = (-0.875, -0.75, -0.625, -0.375, -0.25, -0.125,
                                     0.125, 0.25, 0.375, 0.625, 0.75, 0.875)
         # ... and their coil-voltage (effort) bound at full weight: with it only at the grid
@@ -256,8 +256,9 @@ def design_stage(ctx: Context) -> dict:
         # Requirement R1 (robust stability, eq. 27): complex-uncertainty channels at the extremes
         # of the real blocks that limit the mu margin (robust_blocks="auto": the first bending
         # mode's frequency on the twin), D refitted every round. Screening every real block with
-        # a constant D took gamma from 1.56 to 4.02; restricted to the limiting block, mu went
-        # from 1.23 to 0.97 for gamma 1.44 -> 1.90 at level 0.8 (docs/design.md).
+        # a constant D took gamma from 1.56 to 4.02; restricted to the limiting block, the full
+        # run's mu peak went below 1 (0.967 over 21 alphas) for gamma 1.445 -> 1.653
+        # (docs/design.md, docs/status.md).
         opts.update(robust_alphas=(-0.5, 0.0, 0.5, 1.0), robust_blocks="auto",
                     robust_level=ctx.config.get("robust_level", 0.8), robust_rounds=3,
                     robust_iter=150, robust_max=8)

@@ -539,7 +539,8 @@ def _limiting_real_blocks(G_exp, reference, weights, K, alphas, say, threshold: 
             if n in real and p >= threshold:
                 names[n] = max(names.get(n, 0.0), p)
         say(f"  alpha {float(a):+g}: mu {np.max(rs.mu_upper):.4g} at "
-            f"{rs.critical_frequency / 2 / np.pi:.4g} Hz; limiting {sens.dominant(3)}")
+            f"{rs.critical_frequency / 2 / np.pi:.4g} Hz; limiting "
+            + ", ".join(f"{n} {p:.0f} %" for n, p in sens.dominant(3)))
     return sorted(names, key=lambda n: -names[n])
 
 
