@@ -38,6 +38,7 @@ PAPER = {
     "stability_margin": 1 / 0.56,
     "settling_ratio": {"1.0": 100.0},
     "control_rms_limit_v": 0.1,
+    "sensor_bias_rad": 6.55e-6,
 }
 
 

@@ -54,7 +54,7 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
     PaperFigure("2b", "Sensor ASD and cumulative RMS with zero actuator signals.",
                 "Static bias about 6.55 urad below 0.1 Hz; power around the first bending mode and 50 Hz supply "
                 "noise; W_n bounds the ASD (eq. 1).",
-                ("fig2b_noise",), ("noise_weight_coverage",)),
+                ("fig2b_noise",), ("noise_weight_coverage", "sensor_bias_rad")),
     PaperFigure("3", "FRFs, fitted 14th-order G_yu and minimum coherence over three experiments.",
                 "NRMSE about 98 %; coherence near one except at anti-resonances and 50 Hz.",
                 ("fig3_frf_fit",), ("fit_nrmse", "fit_nrmse_pooled", "gexp_order")),

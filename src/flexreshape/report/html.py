@@ -23,6 +23,8 @@ _ROWS = [
     ("mu_fully_certified", "mu upper bound certified between grid points", None),
     ("settling_ratio", "Settling-time ratio open/closed loop", "settling_ratio"),
     ("control_rms_v", "Control RMS per experiment (V)", "control_rms_limit_v"),
+    ("coil_max_rms_v", "Coil voltage r + u, largest 1-s RMS per experiment (V)", "control_rms_limit_v"),
+    ("sensor_bias_rad", "Static sensor bias, identified (rad)", "sensor_bias_rad"),
 ]
 
 _STEM = re.compile(r"^fig0*(\d+)([a-z]?)_")
