@@ -219,6 +219,28 @@ def _default_theta(tun, rng, scale):
     return one(tun)
 
 
+def _random_start(stab, theta0, scale, rng, margin, halvings: int = 8):
+    """``theta0`` plus a random perturbation, shortened by halves until every loop is stable.
+
+    A full-size perturbation of every controller entry destabilises most plants of a lightly
+    damped problem, and the spectral-abscissa phase then pushes the controller poles to tens of
+    kHz, where the controller is a static gain with no gradient left for its dynamics (measured on
+    the paper-size benchmark: all seven random starts ended at 64 where the first reached 22.7;
+    docs/synthesis.md). Shortening the random direction keeps the start random and, from a
+    stabilising ``theta0``, stabilising; if no length stabilises, the full perturbation is used
+    (and stabilised first, as before).
+    """
+    delta = scale * rng.standard_normal(theta0.size)
+    a0 = stab(theta0)[0]
+    if not a0 < -margin:
+        return theta0 + delta
+    for j in range(halvings + 1):
+        theta = theta0 + 0.5 ** j * delta
+        if stab(theta)[0] < -margin:
+            return theta
+    return theta0 + delta
+
+
 def _initial_theta_raw(tun, initial):
     if isinstance(tun, AffineLPV):
         if isinstance(initial, LPVStateSpace):
@@ -326,7 +348,8 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
         ``K(alpha) = K0 + alpha K1`` (eq. 23) with the same patterns for both terms and the plants
         are the frozen ``P(alpha_i)`` (e.g. 5 alphas x 10 uncertainty samples = 50 plants).
     starts : int
-        Number of starts: the initial controller and ``starts - 1`` random perturbations of it.
+        Number of starts: the initial controller and ``starts - 1`` random perturbations of it
+        (each shortened by halves, up to 8 times, until it stabilises every plant).
     seed : int or numpy.random.Generator, optional
         Seeds the random starts (and gradient sampling).
     initial : StateSpace, (K0, K1), LPVStateSpace or ndarray, optional
@@ -457,7 +480,7 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
 
     records, best = [], (np.inf, None)
     for k in range(starts):
-        theta = theta0 if k == 0 else theta0 + init_scale * rng.standard_normal(tun.n_params)
+        theta = theta0 if k == 0 else _random_start(stab, theta0, init_scale, rng, stability_margin)
         iters = evals = 0
         a0, _ = stab(theta)
         stabilised = bool(a0 >= -stability_margin)
