@@ -231,23 +231,30 @@ PUBLISHED = {"AC2": 0.1115, "AC4": 0.9355, "AC6": 4.114, "AC8": 2.005, "AC15": 1
              "HE1": 0.1539, "HE3": 0.8061, "REA1": 0.8699, "DIS1": 4.193}
 
 
+def _compleib_plant(root: Path, name: str):
+    """COMPleib problem ``name`` as one hinfsyn-partitioned StateSpace, with ny and nu
+    (the convention of ../shared/benchmarks/compleib/SOURCE.md, D22 = 0)."""
+    dat = scipy.io.loadmat(root / f"{name}.mat")
+    A, B1, B, C1, C, D11, D12, D21 = (np.atleast_2d(dat[k]).astype(float) for k in
+                                      ("A", "B1", "B", "C1", "C", "D11", "D12", "D21"))
+    ny, nu = C.shape[0], B.shape[1]
+    P = control.ss(A, np.hstack([B1, B]), np.vstack([C1, C]),
+                   np.block([[D11, D12], [D21, np.zeros((ny, nu))]]))
+    return P, ny, nu
+
+
 def compleib(starts=10, seed=0, methods=("bfgs", "minimax", "hybrid")):
     root = Path("/work/shared/benchmarks/compleib")
     print(f"COMPleib static output feedback ({starts} starts, seed {seed}); 'worst' is the worst "
           f"start, a measure of how reliably one start converges:")
     print("  problem  nx  method    gamma     published  ratio   worst start  time s")
     for name, ref in PUBLISHED.items():
-        dat = scipy.io.loadmat(root / f"{name}.mat")
-        A, B1, B, C1, C, D11, D12, D21 = (np.atleast_2d(dat[k]).astype(float) for k in
-                                          ("A", "B1", "B", "C1", "C", "D11", "D12", "D21"))
-        ny, nu = C.shape[0], B.shape[1]
-        P = control.ss(A, np.hstack([B1, B]), np.vstack([C1, C]),
-                       np.block([[D11, D12], [D21, np.zeros((ny, nu))]]))
+        P, ny, nu = _compleib_plant(root, name)
         for method in methods:
             t0 = time.perf_counter()
             d = hinfstruct(P, ny, nu, 0, starts=starts, seed=seed, max_iter=1000, method=method)
             worst = max(r.gamma for r in d.starts)
-            print(f"  {name:7s} {A.shape[0]:3d}  {method:8s} {d.gamma:9.4f}  {ref:9.4f}  "
+            print(f"  {name:7s} {P.nstates:3d}  {method:8s} {d.gamma:9.4f}  {ref:9.4f}  "
                   f"{d.gamma / ref:6.4f}  {worst:11.4f}  {time.perf_counter() - t0:6.2f}")
 
 
@@ -345,12 +352,7 @@ def fast_path(seeds=(0,), max_iter=150, problems=tuple(REFERENCES)):
     print("  problem  gains  reference   default / ref  fast / ref  CPU s default  CPU s fast"
           "  CPU fast / default")
     for name in problems:
-        dat = scipy.io.loadmat(root / f"{name}.mat")
-        A, B1, B, C1, C, D11, D12, D21 = (np.atleast_2d(dat[k]).astype(float) for k in
-                                          ("A", "B1", "B", "C1", "C", "D11", "D12", "D21"))
-        ny, nu = C.shape[0], B.shape[1]
-        P = control.ss(A, np.hstack([B1, B]), np.vstack([C1, C]),
-                       np.block([[D11, D12], [D21, np.zeros((ny, nu))]]))
+        P, ny, nu = _compleib_plant(root, name)
         out = []
         for opts in ({}, fast):
             c0 = time.process_time()

@@ -10,13 +10,13 @@ import ctypes
 import json
 import math
 import shutil
-import subprocess
 
 import numpy as np
 import pytest
 
 from flexreshape.pipeline import reproduce
 from flexreshape.runtime import TustinExactController, load_controller_json
+from runtime.c_library import load_controller_library, new_state
 
 # design.md §3, "summary.json keys"
 REQUIRED = ("modes_hz", "fit_nrmse", "gexp_order", "gamma", "gamma_per_alpha", "controller_order",
@@ -89,15 +89,8 @@ def test_quick_run_ships_a_c_controller_equal_to_its_controller_json(quick_run, 
     the same output to 1e-12 on a sequence with alpha moving, as the firmware would run it."""
     c = load_controller_json(quick_run / "controller.json").controller()
     assert isinstance(c, TustinExactController)
-    lib = tmp_path / "libk.so"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
-                    "-fPIC", "-shared", "-o", str(lib), str(quick_run / "controller.c"), "-lm"], check=True)
-    so = ctypes.CDLL(str(lib))
-    so.flexreshape_k_state_size.restype = ctypes.c_size_t
-    so.flexreshape_k_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double,
-                                      ctypes.POINTER(ctypes.c_double)]
-    state = ctypes.create_string_buffer(so.flexreshape_k_state_size())
-    so.flexreshape_k_reset(state)
+    so = load_controller_library(quick_run / "controller.c", "flexreshape_k", tmp_path)
+    state = new_state(so, "flexreshape_k")
     rng = np.random.default_rng(5)
     N = 2000
     y = 1e-6 * rng.standard_normal((N, c.ninputs))

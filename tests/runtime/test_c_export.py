@@ -1,19 +1,17 @@
 """The exported C controller, compiled with the system C compiler, against the Python step."""
 
 import ctypes
-import shutil
 import subprocess
 
 import control
 import numpy as np
 import pytest
+from c_library import CC, CFLAGS, load_controller_library, new_state
 
 from flexreshape.runtime import FAULT_CODES, LPVController, export_c, tustin_lpv
 
 T = 5e-4
-CC = shutil.which("gcc") or shutil.which("cc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no system C compiler")
-CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off"]
 
 
 @pytest.fixture(scope="module")
@@ -26,14 +24,7 @@ def clib(controller, tmp_path_factory):
     d = tmp_path_factory.mktemp("cexport")
     src = d / "lpv.c"
     export_c(controller, src, prefix="lpv")
-    lib = d / "liblpv.so"
-    subprocess.run([CC, *CFLAGS, "-fPIC", "-shared", "-o", str(lib), str(src), "-lm"], check=True)
-    so = ctypes.CDLL(str(lib))
-    so.lpv_state_size.restype = ctypes.c_size_t
-    so.lpv_step.restype = ctypes.c_int
-    so.lpv_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.POINTER(ctypes.c_double)]
-    so.lpv_reset.argtypes = [ctypes.c_void_p]
-    return so
+    return load_controller_library(src, "lpv")
 
 
 def _run_c(so, controller, y, alpha):
@@ -125,13 +116,8 @@ def test_exported_c_handles_static_and_multi_input_controllers(name, tmp_path):
     c = _static_and_mimo_controllers()[name]
     src = tmp_path / "k.c"
     export_c(c, src, prefix="k")
-    lib = tmp_path / "libk.so"
-    subprocess.run([CC, *CFLAGS, "-fPIC", "-shared", "-o", str(lib), str(src), "-lm"], check=True)
-    so = ctypes.CDLL(str(lib))
-    so.k_state_size.restype = ctypes.c_size_t
-    so.k_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.POINTER(ctypes.c_double)]
-    state = ctypes.create_string_buffer(so.k_state_size())
-    so.k_reset(state)
+    so = load_controller_library(src, "k")
+    state = new_state(so, "k")
     m = c.ninputs
     yb, ub = (ctypes.c_double * m)(), (ctypes.c_double * c.noutputs)()
     rng = np.random.default_rng(9)

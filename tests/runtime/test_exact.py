@@ -3,12 +3,12 @@ algebraic-loop form of the trapezoidal integrators."""
 
 import ctypes
 import shutil
-import subprocess
 
 import control
 import numpy as np
 import pytest
 import scipy.signal
+from c_library import load_controller_library, new_state
 
 from flexreshape.runtime import (
     TustinExactController,
@@ -83,15 +83,8 @@ def test_exported_exact_c_step_equals_python_step(continuous_lpv, tmp_path):
     c = TustinExactController(*continuous_lpv, T, rms_window_s=0.1)
     src = tmp_path / "e.c"
     export_c(c, src, prefix="ex")
-    lib = tmp_path / "libex.so"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
-                    "-fPIC", "-shared", "-o", str(lib), str(src), "-lm"], check=True)
-    so = ctypes.CDLL(str(lib))
-    so.ex_state_size.restype = ctypes.c_size_t
-    so.ex_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.c_double,
-                           ctypes.POINTER(ctypes.c_double)]
-    state = ctypes.create_string_buffer(so.ex_state_size())
-    so.ex_reset(state)
+    so = load_controller_library(src, "ex")
+    state = new_state(so, "ex")
     N = 4000
     rng = np.random.default_rng(3)
     y = rng.normal(size=N) * 2e-5

@@ -165,9 +165,4 @@ def write_design_controller(path, discrete: DiscreteDesign, *, metadata: dict | 
               "affine_fit_loop_rel_error": float(discrete.loop_check.max_rel_error),
               "loop_check_f_max_hz": float(discrete.exact_loop_check.frequencies_hz[-1])}
     return write_controller_json(path, discrete.tustin, input_names=names, metadata=meta,
-                                 limits=_limits(discrete.exact), discretisation=record)
-
-
-def _limits(c) -> dict:
-    return {"u_limit_v": c.u_limit_v, "rms_limit_v": c.rms_limit_v, "rms_window_s": c.rms_window_s,
-            "alpha_policy": c.alpha_policy}
+                                 limits=discrete.exact.limits, discretisation=record)

@@ -212,6 +212,13 @@ class LPVController:
         return self._x.copy()
 
     @property
+    def limits(self) -> dict:
+        """The safety settings as recorded in ``controller.json``: ``u_limit_v``, ``rms_limit_v``,
+        ``rms_window_s``, ``alpha_policy``."""
+        return {"u_limit_v": self.u_limit_v, "rms_limit_v": self.rms_limit_v,
+                "rms_window_s": self.rms_window_s, "alpha_policy": self.alpha_policy}
+
+    @property
     def rms_v(self) -> np.ndarray:
         """Running RMS of the sent voltages over the watchdog window, per channel, in V."""
         return np.sqrt(np.maximum(self._sumsq, 0.0) / self.rms_window_samples)

@@ -181,12 +181,7 @@ def write_controller_json(
         rng = discrete.alpha_range
     elif isinstance(discrete, LPVController):
         Kd = discrete.matrices
-        lim = {
-            "u_limit_v": discrete.u_limit_v,
-            "rms_limit_v": discrete.rms_limit_v,
-            "rms_window_s": discrete.rms_window_s,
-            "alpha_policy": discrete.alpha_policy,
-        }
+        lim = discrete.limits
         rng = discrete.alpha_range
         disc_info["realisation"] = discrete.realisation
         if isinstance(discrete, TustinExactController):
