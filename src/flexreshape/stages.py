@@ -197,7 +197,11 @@ def _design_inputs(ctx: Context):
     # would push past critical damping is kept unchanged instead.
     mf = modal_form(G_yu)
     kept = [k for k, f in enumerate(mf.frequencies_hz) if f <= 70.0]
-    targets = [t for t in paper_mode_targets(mf.frequencies_hz[kept], mf.damping[kept])
+    # (config "first_mode_damping_low": the first bending mode's damping factor at alpha = -1; with
+    # 1, its open-loop value, no controller gets below 2.8 at alpha = -0.875 on the twin: the
+    # affine path asks for a shifted, barely damped peak there; docs/design.md)
+    low = ctx.config.get("first_mode_damping_low", 50.0)
+    targets = [t for t in paper_mode_targets(mf.frequencies_hz[kept], mf.damping[kept], first_mode_low=low)
                if mf.damping[kept[t.index]] * t.damping_factor < 0.9]
     # the sensor's static bias joins W_n (design.bias_weight): without it the design is free to
     # give K(alpha) a static gain that turns the bias into a constant coil voltage (docs/design.md)
@@ -280,7 +284,7 @@ def design_stage(ctx: Context) -> dict:
         ctx.log(f"    {exc}\n    retrying with a direct start from K = 0 on the full alpha grid")
         des = design_controller(G_exp, ref, weights, seed=ctx.config["seed"], progress=say,
                                 **{**opts, "continuation": (), "initial": None})
-    res = write_design_artifacts(ctx.out, G_yu, ref, weights, des)
+    res = write_design_artifacts(ctx.out, G_yu, ref, weights, des, G_exp=G_exp)
     res["summary"]["design_continuation_failure"] = fallback
     res["summary"]["nominally_unstable_alphas"] = _unstable_alphas(G_exp, ref, weights, des.controller,
                                                                    np.linspace(-1.0, 1.0, 41))

@@ -106,3 +106,100 @@ def test_bounds_reject_bad_inputs(plate):
         sensitivity_bounds(G, H, None, [1.0])
     with pytest.raises(ValueError, match="1 x n_u"):
         loop_sensitivity(G, control.ss([], [], [], np.ones((1, 1))))
+
+
+# --- performance_limit: the frequency-wise (Parrott) lower bound on gamma ---------------------
+
+def _resonance(wn=2 * np.pi * 10, zeta=0.02):
+    return control.ss(control.tf([1.0], [1.0, 2 * zeta * wn, wn * wn]))
+
+
+def _one_block_plant(a, b=0.7):
+    """z = [a w; b w + u], y = w: every controller gives z1 = a w, and K = -b cancels z2."""
+    a = control.ss(a)
+    n = a.nstates
+    A, B = a.A, np.hstack([a.B, np.zeros((n, 1))])
+    C = np.vstack([a.C, np.zeros((1, n)), np.zeros((1, n))])
+    D = np.array([[a.D[0, 0], 0.0], [b, 1.0], [1.0, 0.0]])
+    return control.ss(A, B, C, D)
+
+
+def test_performance_limit_equals_the_uncontrollable_channel_in_closed_form():
+    from flexreshape.design.limits import performance_limit
+
+    wn, zeta = 2 * np.pi * 10, 0.02
+    P = _one_block_plant(_resonance(wn, zeta))
+    lim = performance_limit(P, nmeas=1, ncon=1)
+    # min over K of || [a; b + Q] || = |a(jw)| at every w; its peak is 1/(2 zeta sqrt(1-zeta^2) wn^2)
+    w = lim.omega_rad_s
+    a = np.abs(1.0 / (wn**2 - w**2 + 2j * zeta * wn * w))
+    assert np.allclose(lim.bound, a, rtol=1e-10)
+    peak = 1.0 / (2 * zeta * np.sqrt(1 - zeta**2) * wn**2)
+    assert lim.peak == pytest.approx(peak, rel=1e-9)
+    assert lim.peak_omega_rad_s == pytest.approx(wn * np.sqrt(1 - 2 * zeta**2), rel=1e-5)
+    # and the static controller K = -b attains it: the bound is the optimum here
+    K = control.ss([], [], [], [[-0.7]])
+    T = P.lft(K)
+    assert hinf_norm(T)[0] == pytest.approx(peak, rel=1e-6)
+
+
+def _brute_force_min(F, nmeas, ncon, rng):
+    """min over complex Q of sigma_max(P11 + P12 Q P21) by Nelder-Mead from several starts."""
+    from scipy.optimize import minimize
+
+    P11, P12, P21 = F[:-nmeas, :-ncon], F[:-nmeas, -ncon:], F[-nmeas:, :-ncon]
+
+    def f(x):
+        Q = (x[:ncon * nmeas] + 1j * x[ncon * nmeas:]).reshape(ncon, nmeas)
+        return np.linalg.norm(P11 + P12 @ Q @ P21, 2)
+
+    best = np.inf
+    x0 = np.linalg.lstsq(P12, -P11 @ np.linalg.pinv(P21), rcond=None)[0].ravel()
+    for k in range(4):
+        start = np.r_[x0.real, x0.imag] + (0.3 * rng.standard_normal(2 * x0.size) if k else 0)
+        r = minimize(f, start, method="Nelder-Mead",
+                     options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 40000, "maxfev": 40000})
+        best = min(best, r.fun)
+    return best
+
+
+def test_performance_limit_equals_a_direct_minimisation_over_the_controller_response():
+    from flexreshape.design.limits import _parrott, performance_limit
+
+    rng = np.random.default_rng(4)
+    P = control.rss(5, 5, 5, strictly_proper=False)
+    P = control.ss(P.A, P.B, P.C, P.D + 0.3 * rng.standard_normal((5, 5)))
+    nmeas, ncon = 2, 2                      # P12 3x2, P21 2x3: both blocks of Parrott matter
+    w = np.array([0.3, 1.0, 4.0])
+    lim = performance_limit(P, w, nmeas=nmeas, ncon=ncon, refine=False)
+    for wk, b in zip(w, lim.bound):
+        F = P.D + P.C @ np.linalg.solve(1j * wk * np.eye(5) - P.A, P.B)
+        assert b == pytest.approx(_parrott(F, nmeas, ncon))
+        assert b == pytest.approx(_brute_force_min(F, nmeas, ncon, rng), rel=1e-5)
+
+
+def test_performance_limit_bounds_the_full_order_optimum_from_below(small):
+    from flexreshape.design import generalized_plant, performance_limit
+    from flexreshape.design.synthesis import full_order_bound
+
+    for alpha in (-1.0, 1.0):
+        gp = generalized_plant(small["G"], small["H"], small["W"], alpha=alpha)
+        lim = performance_limit(gp)
+        achieved, _ = full_order_bound(gp.nominal(), gp.nmeas, gp.ncon, runs=1)
+        assert 0 < lim.peak <= achieved * (1 + 1e-6)
+
+
+def test_performance_limit_rejects_bad_inputs(plate):
+    from flexreshape.design import generalized_plant, performance_limit
+
+    gp = generalized_plant(plate["G"], plate["H"], plate["W"], alpha=0.0)
+    with pytest.raises(TypeError, match="plant"):
+        performance_limit(np.eye(3), nmeas=1, ncon=1)
+    with pytest.raises(ValueError, match="nmeas"):
+        performance_limit(gp.nominal())
+    with pytest.raises(ValueError, match="ncon"):
+        performance_limit(gp.nominal(), nmeas=1, ncon=99)
+    with pytest.raises(ValueError, match="omega_rad_s"):
+        performance_limit(gp, [-1.0, 2.0])
+    with pytest.raises(ValueError, match="continuous"):
+        performance_limit(control.c2d(control.ss(_resonance()), 1e-3), nmeas=1, ncon=1)

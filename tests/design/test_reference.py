@@ -41,8 +41,33 @@ def test_alpha_minus_one_damps_actuator_and_second_bending_more_than_tenfold(pla
         f0, z0 = _open_loop(i)
         assert z[i] / z0 > 10.0
         assert f[i] == pytest.approx(f0, rel=1e-9)
+    # the first bending mode is damped 50x at its open-loop frequency (paper_mode_targets'
+    # first_mode_low), so that the affine path never asks for a shifted, lightly damped peak
     f0, z0 = _open_loop(0)
+    assert f[0] == pytest.approx(f0, rel=1e-9)
+    assert z[0] / z0 == pytest.approx(50.0, rel=1e-9)
+
+
+def test_a_mode_with_targets_at_both_ends_moves_affinely_between_them(plate):
+    G = plate["G"]
+    H = reference_model(G, [ModeTarget(0, 1, 100.0, 14.0), ModeTarget(0, -1, 30.0)])
+    f0, z0 = _open_loop(0)
+    f, z = _freq_damp(H.eigenvalues(-1.0))
+    assert (f[0], z[0] / z0) == pytest.approx((f0, 30.0), rel=1e-9)
+    f, z = _freq_damp(H.eigenvalues(1.0))
+    assert (f[0], z[0] / z0) == pytest.approx((14.0, 100.0), rel=1e-9)
+    e = [H.eigenvalues(a)[0] for a in (-1.0, 0.0, 1.0)]
+    assert e[1] == pytest.approx(0.5 * (e[0] + e[2]), rel=1e-12)
+    assert H.repetitions == 2                      # one moving pair: rank 2 in alpha
+    # the default targets without the alpha = -1 end keep the first mode open loop there
+    from flexreshape.design.reference import paper_mode_targets
+
+    mf = modal_form(G)
+    old = reference_model(G, paper_mode_targets(mf.frequencies_hz, first_mode_low=1.0))
+    f, z = _freq_damp(old.eigenvalues(-1.0))
     assert (f[0], z[0]) == pytest.approx((f0, z0), rel=1e-9)
+    with pytest.raises(ValueError, match="first_mode_low"):
+        paper_mode_targets(mf.frequencies_hz, first_mode_low=0.0)
 
 
 def test_alpha_one_damps_first_bending_hundredfold_and_raises_it_to_14_hz(plate):
@@ -100,7 +125,7 @@ def test_bad_inputs_are_rejected(plate):
     with pytest.raises(ValueError, match="damping ratio"):
         reference_model(G, [ModeTarget(0, 1, 1000.0)])
     with pytest.raises(ValueError, match="twice"):
-        reference_model(G, [ModeTarget(0, 1, 2.0), ModeTarget(0, -1, 2.0)])
+        reference_model(G, [ModeTarget(0, 1, 2.0), ModeTarget(0, 1, 3.0)])
     with pytest.raises(ValueError, match="stable"):
         reference_model(control.ss(control.tf([1], [1, -1, 100])))
     with pytest.raises(ValueError, match="f_max_hz"):
@@ -125,7 +150,7 @@ def test_a_fitted_cluster_at_the_first_mode_merges_into_one_target_pole():
 
     G = control.ss(block_diag(*blocks), np.vstack(B), np.hstack(C), np.zeros((1, 2)))
     mf = modal_form(G)
-    targets = paper_mode_targets(mf.frequencies_hz, mf.damping)
+    targets = paper_mode_targets(mf.frequencies_hz, mf.damping, first_mode_low=1.0)
     assert [t.index for t in targets if t.alpha_end == 1] == [0, 1, 2]
     H = reference_model(G, targets)
     lam1 = H.eigenvalues(1.0)

@@ -146,7 +146,7 @@ def test_modal_initial_is_tridiagonal_stable_with_poles_at_the_moved_modes(plate
     i, j = np.indices(K0.A.shape)
     assert np.all(K0.A[np.abs(i - j) > 1] == 0)
     lam = np.linalg.eigvals(K0.A)
-    moved = sorted(abs(plate["H"].open_loop_eigenvalues[t.index]) for t in plate["H"].targets)
+    moved = sorted(abs(plate["H"].open_loop_eigenvalues[i]) for i in {t.index for t in plate["H"].targets})
     assert np.allclose(np.sort(np.abs(lam))[::2], moved, rtol=1e-12)
     assert np.allclose(-lam.real / np.abs(lam), 0.3)
     assert np.all(K1.A == 0) and np.all(K1.B == 0)

@@ -5,7 +5,8 @@ the structured LPV controller K(alpha), limits of performance, discretisation an
 - :func:`design_weights` (W_n, W_r, W_u, W_p of §3.1);
 - :func:`generalized_plant` -> :class:`GeneralizedPlant` (Fig. 10, eq. 25), :func:`closed_loop` (eq. 26);
 - :func:`design_controller` -> :class:`ReshapingDesign` (eqs. 23, 27) with the hinfsyn lower bound;
-- :func:`bode_sensitivity_integral`, :func:`sensitivity_bounds` (§3.2, eqs. 28-35, Fig. 13);
+- :func:`bode_sensitivity_integral`, :func:`sensitivity_bounds` (§3.2, eqs. 28-35, Fig. 13),
+  :func:`performance_limit` (the frequency-wise lower bound on gamma for any controller);
 - :func:`discretise_design`, :func:`write_design_controller` (eq. 24, controller.json);
 - :func:`analyze_design` -> :class:`RobustAnalysis` (§4.1: mu per alpha and uncertainty subset,
   worst-case performance, virtual sensing; Figs. 14, 15, 18);
@@ -17,10 +18,14 @@ from .artifacts import write_design_artifacts
 from .discrete import DiscreteDesign, discretise_design, write_design_controller
 from .limits import (
     BodeIntegral,
+    LimitSweep,
+    PerformanceLimit,
     RequirementConflictWarning,
     SensitivityBounds,
     bode_sensitivity_integral,
+    limit_sweep,
     loop_sensitivity,
+    performance_limit,
     sensitivity_bounds,
 )
 from .plant import GeneralizedPlant, closed_loop, generalized_plant, lpv_controller_usys
@@ -60,8 +65,10 @@ __all__ = [
     "DesignWeights",
     "DiscreteDesign",
     "GeneralizedPlant",
+    "LimitSweep",
     "ModalForm",
     "ModeTarget",
+    "PerformanceLimit",
     "ReferenceModel",
     "RequirementConflictWarning",
     "ReshapingDesign",
@@ -75,11 +82,13 @@ __all__ = [
     "effort_weight",
     "full_order_bound",
     "generalized_plant",
+    "limit_sweep",
     "loop_sensitivity",
     "lpv_controller_usys",
     "modal_form",
     "modal_initial",
     "paper_mode_targets",
+    "performance_limit",
     "reference_model",
     "reference_weight",
     "sensitivity_bounds",

@@ -14,8 +14,13 @@ import numpy as np
 from flexreshape.runtime import export_c
 
 from .discrete import discretise_design, write_design_controller
-from .figures import figure11_reference, figure12_controller, figure13_sensitivity
-from .limits import bode_sensitivity_integral, loop_sensitivity
+from .figures import (
+    figure11_reference,
+    figure12_controller,
+    figure13_sensitivity,
+    figure13b_performance_limit,
+)
+from .limits import bode_sensitivity_integral, limit_sweep, loop_sensitivity
 from .reference import ReferenceModel
 from .synthesis import ReshapingDesign
 from .weights import DesignWeights
@@ -24,7 +29,8 @@ __all__ = ["write_design_artifacts"]
 
 
 def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: DesignWeights,
-                           design: ReshapingDesign, *, dt: float = 5e-4) -> dict:
+                           design: ReshapingDesign, *, dt: float = 5e-4, G_exp=None,
+                           sweep_alphas=np.linspace(-1.0, 1.0, 21)) -> dict:
     """Write ``figures/fig11_reference.png``, ``fig12_controller.png``, ``fig13_sensitivity.png``,
     ``controller.json`` and ``controller.c`` under ``out_dir``; return the summary for ``summary.json``.
 
@@ -39,6 +45,11 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
     design : ReshapingDesign
     dt : float
         Sample time of the discrete controller, s.
+    G_exp : UncertainSystem or control.StateSpace, optional
+        The design's plant. Given, the limit of performance and the achieved nominal norm are
+        swept over ``sweep_alphas`` (summary ``performance_limit``, ``gamma_alpha_sweep``) and
+        ``fig13b_performance_limit.png`` is written.
+    sweep_alphas : array_like
 
     Returns
     -------
@@ -83,6 +94,24 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         # an unstable nominal loop (possible between or outside the design plants) has no eq. (29)
         stable = np.max(np.linalg.eigvals(S.A).real) < 0
         bode[f"{a:g}"] = bode_sensitivity_integral(L).value if stable else None
+    sweep = {}
+    if G_exp is not None:
+        sw = limit_sweep(G_exp, reference, weights, sweep_alphas, design.controller)
+        arts.append(figure13b_performance_limit(figs / "fig13b_performance_limit.png", G_exp, reference,
+                                                weights, design.controller, sw, gamma=design.gamma))
+        k, j = int(np.argmax(sw.limit)), int(np.argmax(sw.achieved))
+        sweep = {
+            # no LTI controller of any order reaches a closed-loop norm below this (Parrott,
+            # frequency by frequency): the floor under gamma for these H(alpha) and weights
+            "performance_limit": float(sw.limit[k]),
+            "performance_limit_alpha": float(sw.alphas[k]),
+            "performance_limit_frequency_hz": float(sw.limit_frequency_hz[k]),
+            "performance_limit_per_alpha": {f"{a:g}": float(v) for a, v in zip(sw.alphas, sw.limit)},
+            # eq. (27) is a sup over alpha; the design enforces it on its grid only
+            "gamma_alpha_sweep_max": float(sw.achieved[j]),
+            "gamma_alpha_sweep_alpha": float(sw.alphas[j]),
+            "gamma_alpha_sweep": {f"{a:g}": float(v) for a, v in zip(sw.alphas, sw.achieved)},
+        }
     summary = {
         "gamma": design.gamma,
         "gamma_per_alpha": {f"{a:g}": g for a, g in zip(design.alphas, design.gamma_per_alpha,
@@ -104,6 +133,7 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         # real-parameter extremes that entered the design; below 1 proves those cases stable
         "robust_channels": [dict(r) for r in design.robust_channels],
         "paper": {"gamma": 0.989, "controller_order": 6, "reference_repetitions": 6},
+        **sweep,
     }
     return {"summary": _plain(summary), "artifacts": [str(p) for p in arts]}
 

@@ -1,5 +1,7 @@
 """PNG writers for the design figures of the paper: Fig. 11 (H(alpha)), Fig. 12 (K(alpha)),
-Fig. 13 (sensitivity and its algebraic bounds). Frequencies in Hz on log axes, gains in dB."""
+Fig. 13 (sensitivity and its algebraic bounds) and Fig. 13b (the frequency-wise limit of
+performance against the achieved closed loop; not in the paper). Frequencies in Hz on log axes,
+gains in dB."""
 
 from __future__ import annotations
 
@@ -12,11 +14,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .limits import loop_sensitivity, sensitivity_bounds  # noqa: E402
+from .limits import LimitSweep, loop_sensitivity, performance_limit, sensitivity_bounds  # noqa: E402
 from .reference import ReferenceModel  # noqa: E402
 from .weights import DesignWeights  # noqa: E402
 
-__all__ = ["figure11_reference", "figure12_controller", "figure13_sensitivity"]
+__all__ = ["figure11_reference", "figure12_controller", "figure13_sensitivity",
+           "figure13b_performance_limit"]
 
 _ALPHAS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 
@@ -249,6 +252,75 @@ def figure13_sensitivity(path, G_yu, reference: ReferenceModel, weights: DesignW
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("|S| (dB)")
     axes[0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(p, dpi=130)
+    plt.close(fig)
+    return p
+
+
+def figure13b_performance_limit(path, G_exp, reference: ReferenceModel, weights: DesignWeights,
+                                controller, sweep: LimitSweep, *, gamma: float,
+                                alphas=(-1.0, 0.0, 1.0), f_range_hz=(1.0, 300.0)) -> Path:
+    """Fig. 13b: the limit of performance (:func:`performance_limit`) against the achieved loop.
+
+    (a) per frequency, the smallest ``sigma_max`` of the weighted closed loop that any controller
+    can reach, beside the achieved ``sigma_max(M(alpha, j w))``; (b) per alpha, the limit's peak
+    and the achieved nominal norm, with the design's gamma and the paper's 0.989.
+
+    Parameters
+    ----------
+    path : str or Path
+    G_exp : UncertainSystem or control.StateSpace
+    reference : ReferenceModel
+    weights : DesignWeights
+    controller : LPVStateSpace
+    sweep : LimitSweep
+        From :func:`~flexreshape.design.limit_sweep` with the controller.
+    gamma : float
+        The design's gamma.
+    alphas : sequence of float
+        The alphas of panel (a).
+    f_range_hz : (float, float)
+
+    Returns
+    -------
+    Path
+    """
+    from .plant import closed_loop, generalized_plant
+
+    who = "figure13b_performance_limit"
+    p = _check_path(path, who)
+    if not isinstance(sweep, LimitSweep) or sweep.achieved is None:
+        raise TypeError(f"{who}: sweep must be a LimitSweep computed with the controller")
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.5, 4.6))
+    for a, c in zip(alphas, _colors(len(alphas)), strict=True):
+        gp = generalized_plant(G_exp, reference, weights, alpha=float(a), epsilon=0.0)
+        P = gp.nominal()
+        f = _freqs(*f_range_hz, list(np.linalg.eigvals(P.A)))
+        lim = performance_limit(gp, 2 * np.pi * f, refine=False)
+        M = closed_loop(gp, controller.at(float(a))).nominal()
+        resp = np.asarray(M(2j * np.pi * f)).reshape(M.noutputs, M.ninputs, f.size)
+        sv = np.linalg.norm(np.moveaxis(resp, -1, 0), 2, axis=(1, 2))
+        ax.loglog(f, lim.bound, color=c, lw=1.4, label=f"limit, alpha = {a:g}")
+        ax.loglog(f, sv, color=c, lw=0.9, ls="--", label=f"achieved, alpha = {a:g}")
+    ax.axhline(1.0, color="k", lw=0.8, ls=":")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel(r"$\sigma_{max}$ of the weighted closed loop (-)")
+    ax.set_title("(a) limit of performance (any controller) vs achieved")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="lower left")
+    bx.plot(sweep.alphas, sweep.limit, "o-", color="tab:red", ms=3,
+            label="limit of performance (no LTI controller below)")
+    bx.plot(sweep.alphas, sweep.achieved, "s-", color="tab:blue", ms=3,
+            label=r"achieved nominal $\|M(\alpha)\|_\infty$")
+    bx.axhline(gamma, color="tab:blue", lw=0.8, ls="--", label=f"design gamma {gamma:.3f}")
+    bx.axhline(0.989, color="k", lw=0.8, ls=":", label="paper gamma 0.989")
+    bx.set_xlabel("scheduling parameter alpha (-)")
+    bx.set_ylabel(r"$H_\infty$ level (-)")
+    bx.set_title("(b) per frozen alpha")
+    bx.set_ylim(0, max(1.2, 1.1 * float(np.max(np.r_[sweep.limit, sweep.achieved[np.isfinite(sweep.achieved)]]))))
+    bx.grid(True, alpha=0.3)
+    bx.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(p, dpi=130)
     plt.close(fig)

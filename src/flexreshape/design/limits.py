@@ -6,6 +6,12 @@
 - :func:`sensitivity_bounds` gives the tracking bounds (eq. 33) and the effort bound (eq. 35) on
   ``|S|`` implied by a closed-loop level ``gamma``, and warns with
   :class:`RequirementConflictWarning` where the lower bound exceeds the upper one.
+- :func:`performance_limit` is the exact frequency-by-frequency limit: at each ``w`` the smallest
+  ``sigma_max(F_l(P(jw), K))`` over every complex ``K`` (Parrott's theorem), so its maximum over
+  ``w`` is a lower bound on the closed-loop H-infinity norm of *any* LTI controller, structured
+  or full-order, causal or not. Eqs. (33) and (35) bound ``|S|`` channel by channel; this bound
+  takes the whole weighted closed loop at once (tracking of both actuator columns with one scalar
+  ``S``, effort and sensor noise together).
 """
 
 from __future__ import annotations
@@ -15,7 +21,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from scipy import integrate
+from scipy import integrate, optimize
 
 from .reference import _check_statespace
 from .weights import DesignWeights
@@ -24,8 +30,12 @@ __all__ = [
     "BodeIntegral",
     "RequirementConflictWarning",
     "SensitivityBounds",
+    "LimitSweep",
+    "PerformanceLimit",
     "bode_sensitivity_integral",
+    "limit_sweep",
     "loop_sensitivity",
+    "performance_limit",
     "sensitivity_bounds",
 ]
 
@@ -291,3 +301,218 @@ def sensitivity_bounds(G_yu, H, weights: DesignWeights, omega_rad_s, *, gamma: f
             f"controller reaches gamma = {gamma:g}: relax W_p, W_u or H there",
             RequirementConflictWarning, stacklevel=2)
     return SensitivityBounds(omega, lower, up_t, up_e, upper, conflict, float(gamma))
+
+
+@dataclass(frozen=True)
+class PerformanceLimit:
+    """Result of :func:`performance_limit`.
+
+    Attributes
+    ----------
+    omega_rad_s : ndarray
+        The frequencies evaluated (rad/s).
+    bound : ndarray
+        ``min_K sigma_max(F_l(P(j w), K))`` at each frequency.
+    peak : float
+        The largest bound found (grid maximum refined by a bounded scalar search): no LTI
+        controller reaches a closed-loop H-infinity norm below it.
+    peak_omega_rad_s : float
+    """
+
+    omega_rad_s: np.ndarray
+    bound: np.ndarray
+    peak: float
+    peak_omega_rad_s: float
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        return self.omega_rad_s / (2 * np.pi)
+
+    @property
+    def peak_frequency_hz(self) -> float:
+        return self.peak_omega_rad_s / (2 * np.pi)
+
+
+def _complement(M, rows: bool, rtol: float = 1e-10):
+    """Orthonormal basis of the orthogonal complement of the column space of ``M`` (``rows``:
+    of its row space), by SVD with a relative rank tolerance."""
+    U, sv, Vh = np.linalg.svd(M)
+    r = int(np.sum(sv > rtol * sv[0])) if sv.size and sv[0] > 0 else 0
+    return Vh[r:].conj().T if rows else U[:, r:]
+
+
+def _parrott(F, nmeas, ncon):
+    """``min_Q sigma_max(P11 + P12 Q P21)`` for one complex frequency response ``F``."""
+    P11 = F[:-nmeas, :-ncon]
+    U2 = _complement(F[:-nmeas, -ncon:], rows=False)
+    V2 = _complement(F[-nmeas:, :-ncon], rows=True)
+    a = np.linalg.norm(U2.conj().T @ P11, 2) if U2.shape[1] else 0.0
+    b = np.linalg.norm(P11 @ V2, 2) if V2.shape[1] else 0.0
+    return float(max(a, b))
+
+
+def performance_limit(plant, omega_rad_s=None, *, nmeas: int | None = None, ncon: int | None = None,
+                      refine: bool = True) -> PerformanceLimit:
+    """Frequency-wise limit of performance of a generalized plant: a lower bound on gamma.
+
+    At each frequency the closed loop is ``F_l(P, K) = P11 + P12 Q P21`` with
+    ``Q = K (I - P22 K)^-1``, and every complex ``Q`` comes from some ``K``. Parrott's theorem
+    gives the smallest ``sigma_max`` over ``Q`` in closed form,
+    ``max(||U2^H P11||, ||P11 V2||)`` with ``U2`` (``V2``) an orthonormal basis of the complement
+    of the range of ``P12`` (row space of ``P21``). No LTI controller, of any order or structure,
+    stabilising or not, reaches ``||F_l(P, K)||_inf`` below the largest value over ``w``; every
+    frequency evaluated gives a valid bound, so a coarse grid only makes the bound less tight.
+
+    Parameters
+    ----------
+    plant : GeneralizedPlant or control.StateSpace
+        The frozen generalized plant (a GeneralizedPlant's nominal plant is used), partitioned as
+        ``control.hinfsyn`` expects.
+    omega_rad_s : array_like, optional
+        Positive frequencies (rad/s); default
+        :func:`~flexreshape.analysis.frequency_grid.analysis_grid` of the plant (dense around
+        its lightly damped poles).
+    nmeas, ncon : int
+        Measurements and controls (the last outputs / inputs); taken from a GeneralizedPlant.
+    refine : bool
+        Refine the grid maximum by a bounded scalar search between its neighbours.
+
+    Returns
+    -------
+    PerformanceLimit
+
+    Raises
+    ------
+    TypeError
+        ``plant`` of another type.
+    ValueError
+        ``nmeas``/``ncon`` missing or not fitting the plant, a plant that is not continuous-time,
+        non-positive or non-finite frequencies.
+
+    References
+    ----------
+    S. Parrott, "On a quotient norm and the Sz.-Nagy-Foias lifting theorem", J. Funct. Anal. 30
+    (1978) 311-328; K. Zhou, J. C. Doyle and K. Glover, Robust and Optimal Control (1996),
+    Theorem 2.22 and §17.1 (the frequency-wise relaxation of the model-matching problem).
+    """
+    from .plant import GeneralizedPlant
+
+    who = "performance_limit"
+    if isinstance(plant, GeneralizedPlant):
+        nmeas = plant.nmeas if nmeas is None else nmeas
+        ncon = plant.ncon if ncon is None else ncon
+        plant = plant.nominal()
+    if not isinstance(plant, control.StateSpace):
+        raise TypeError(f"{who}: plant must be a GeneralizedPlant or control.StateSpace, "
+                        f"got {type(plant).__name__}")
+    if not control.isctime(plant):
+        raise ValueError(f"{who}: plant must be continuous-time, got dt={plant.dt}")
+    for name, v, top in (("nmeas", nmeas, plant.noutputs), ("ncon", ncon, plant.ninputs)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 0 < v < top:
+            raise ValueError(f"{who}: {name} must be an integer in 1..{top - 1} for this plant, got {v!r}")
+    A, B, C, D = (np.asarray(getattr(plant, x), dtype=float) for x in "ABCD")
+    if omega_rad_s is None:
+        from flexreshape.analysis.frequency_grid import analysis_grid
+
+        omega = analysis_grid(A)
+        omega = omega[omega > 0]
+    else:
+        omega = np.asarray(omega_rad_s, dtype=float).ravel()
+    if omega.size == 0 or not np.all(np.isfinite(omega)) or np.any(omega <= 0):
+        raise ValueError(f"{who}: omega_rad_s must be positive and finite")
+    omega = np.sort(omega)
+    n = A.shape[0]
+    eye = np.eye(n)
+
+    def at(w):
+        F = D + C @ np.linalg.solve(1j * w * eye - A, B) if n else D.astype(complex)
+        return _parrott(F, nmeas, ncon)
+
+    bound = np.array([at(w) for w in omega])
+    k = int(np.argmax(bound))
+    peak, w_peak = float(bound[k]), float(omega[k])
+    if refine and omega.size > 2:
+        lo, hi = omega[max(k - 1, 0)], omega[min(k + 1, omega.size - 1)]
+        res = optimize.minimize_scalar(lambda w: -at(w), bounds=(lo, hi), method="bounded",
+                                       options={"xatol": 1e-9 * hi})
+        if -res.fun > peak:
+            peak, w_peak = float(-res.fun), float(res.x)
+    return PerformanceLimit(omega, bound, peak, w_peak)
+
+
+@dataclass(frozen=True)
+class LimitSweep:
+    """Result of :func:`limit_sweep`: per frozen alpha, the limit of performance and, given a
+    controller, the nominal closed-loop norm it achieves.
+
+    Attributes
+    ----------
+    alphas : ndarray
+    limit : ndarray
+        :func:`performance_limit` peak per alpha (no LTI controller gets below it).
+    limit_frequency_hz : ndarray
+    achieved : ndarray or None
+        ``||M(alpha)||_inf`` of the nominal closed loop (``inf`` where it is unstable).
+    achieved_frequency_hz : ndarray or None
+    """
+
+    alphas: np.ndarray
+    limit: np.ndarray
+    limit_frequency_hz: np.ndarray
+    achieved: np.ndarray | None
+    achieved_frequency_hz: np.ndarray | None
+
+
+def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=None) -> LimitSweep:
+    """:func:`performance_limit` over frozen alphas, with the achieved nominal norm beside it.
+
+    The design enforces its constraints at a grid of alphas (paper §3.1); this sweep checks the
+    levels in between: eq. (27) asks for ``sup_alpha``.
+
+    Parameters
+    ----------
+    G_exp : UncertainSystem or control.StateSpace
+        The plant of the design (its nominal part is used).
+    reference : ReferenceModel
+    weights : DesignWeights
+    alphas : array_like of float in [-1, 1]
+    controller : LPVStateSpace, optional
+        ``K(alpha)`` with ``at(alpha)``; without it only the limit is computed.
+
+    Returns
+    -------
+    LimitSweep
+
+    Raises
+    ------
+    TypeError, ValueError
+        As :func:`~flexreshape.design.generalized_plant`; an empty ``alphas``; a controller
+        without ``at``.
+    """
+    from flexreshape.analysis import hinf_norm
+
+    from .plant import closed_loop, generalized_plant
+
+    a = np.asarray(alphas, dtype=float).ravel()
+    if a.size == 0:
+        raise ValueError("limit_sweep: alphas must hold at least one value")
+    if controller is not None and not callable(getattr(controller, "at", None)):
+        raise TypeError(f"limit_sweep: controller must have an at(alpha) method, got {type(controller).__name__}")
+    lim, flim, ach, fach = [], [], [], []
+    for x in a:
+        gp = generalized_plant(G_exp, reference, weights, alpha=float(x), epsilon=0.0)
+        L = performance_limit(gp)
+        lim.append(L.peak)
+        flim.append(L.peak_frequency_hz)
+        if controller is not None:
+            M = closed_loop(gp, controller.at(float(x))).nominal()
+            if M.nstates and np.max(np.linalg.eigvals(M.A).real) >= 0:
+                ach.append(np.inf)
+                fach.append(np.nan)
+            else:
+                g, w = hinf_norm(M)
+                ach.append(g)
+                fach.append(w / (2 * np.pi))
+    if controller is None:
+        return LimitSweep(a, np.array(lim), np.array(flim), None, None)
+    return LimitSweep(a, np.array(lim), np.array(flim), np.array(ach), np.array(fach))

@@ -66,8 +66,8 @@ class ModeTarget:
     index : int
         Block index in the modal form (0 = lowest natural frequency).
     alpha_end : {-1, 1}
-        The end of the alpha interval at which the target is reached; at the other end the mode
-        has its open-loop eigenvalue.
+        The end of the alpha interval at which the target is reached. A mode may have one target
+        at each end; at an end without a target it has its open-loop eigenvalue.
     damping_factor : float
         Target damping ratio divided by the open-loop one (> 0).
     frequency_hz : float or None
@@ -80,7 +80,8 @@ class ModeTarget:
     frequency_hz: float | None = None
 
 
-def paper_mode_targets(frequencies_hz, damping=None, *, cluster: float = 0.03) -> tuple[ModeTarget, ...]:
+def paper_mode_targets(frequencies_hz, damping=None, *, cluster: float = 0.03,
+                       first_mode_low: float = 50.0) -> tuple[ModeTarget, ...]:
     """The targets of paper §3.1 item 3 for modes classified by frequency.
 
     The lowest mode (first bending, ~10 Hz) is damped 100x and raised to 14 Hz at alpha = 1; modes
@@ -88,13 +89,22 @@ def paper_mode_targets(frequencies_hz, damping=None, *, cluster: float = 0.03) -
     ("over an order of magnitude") at alpha = -1; modes in 40-55 Hz (torsion, ~45 Hz) keep their
     open-loop values.
 
+    The paper does not say where the first bending mode sits at alpha = -1. With its open-loop
+    eigenvalue there, the affine path (eq. 22) passes, just above alpha = -1, through a resonance
+    still almost as lightly damped as the plate's (0.05 % on the twin) but already moved in
+    frequency: a sharp peak the plate does not have, which no controller within the effort bound
+    can create. :func:`~flexreshape.design.performance_limit` proves it: on the twin's G_exp no
+    LTI controller gets below 2.8 at alpha = -0.875 (docs/design.md). ``first_mode_low`` damps
+    the first mode at alpha = -1 instead (at its open-loop frequency), as the paper's §4.2 reading
+    of alpha = -1 ("the controller focuses more on dampening the first bending mode") suggests.
+
     A fit of a very lightly damped resonance can place several poles on it: the Hann window of
     the spectral estimate widens the peak of a mode damped below its frequency resolution, and the
     fit matches that biased shape with two or three close pairs (docs/ident.md). Such a cluster is
     one physical mode. Given ``damping``, every mode within ``cluster`` (relative) of the lowest
     frequency gets the first-bending target with one common target eigenvalue (100 times the
     largest damping of the cluster, at 14 Hz), so that at alpha = 1 the cluster merges into a
-    single pole whose residue is the sum of theirs, and at alpha = -1 it is the fitted G_yu.
+    single pole whose residue is the sum of theirs (at alpha = -1 each keeps its own frequency).
 
     Parameters
     ----------
@@ -105,6 +115,10 @@ def paper_mode_targets(frequencies_hz, damping=None, *, cluster: float = 0.03) -
         Without it only the lowest block is the first bending mode.
     cluster : float
         Relative frequency width of the first-bending cluster.
+    first_mode_low : float
+        Damping factor of the first bending mode (each mode of its cluster) at alpha = -1, at its
+        open-loop frequency; 1 keeps its open-loop eigenvalue there. The default 50 keeps the
+        pointwise limit of performance below 0.82 for every alpha on the twin (30: 0.94; 10: 1.54).
 
     Returns
     -------
@@ -124,6 +138,10 @@ def paper_mode_targets(frequencies_hz, damping=None, *, cluster: float = 0.03) -
         raise ValueError(f"paper_mode_targets: frequencies_hz must be positive and finite, got {f}")
     if not (np.isscalar(cluster) and np.isfinite(cluster) and 0 <= cluster < 0.5):
         raise ValueError(f"paper_mode_targets: cluster must be a relative width in [0, 0.5), got {cluster!r}")
+    if isinstance(first_mode_low, bool) or not (np.isscalar(first_mode_low) and np.isfinite(first_mode_low)
+                                                and first_mode_low > 0):
+        raise ValueError(f"paper_mode_targets: first_mode_low must be a positive damping factor, "
+                         f"got {first_mode_low!r}")
     first = [0]
     if damping is not None:
         z = np.asarray(damping, dtype=float).ravel()
@@ -135,6 +153,8 @@ def paper_mode_targets(frequencies_hz, damping=None, *, cluster: float = 0.03) -
         targets = [ModeTarget(i, 1, z_target / z[i], 14.0) for i in first]
     else:
         targets = [ModeTarget(0, 1, 100.0, 14.0)]
+    if first_mode_low != 1.0:
+        targets += [ModeTarget(t.index, -1, float(first_mode_low)) for t in list(targets)]
     for i, fi in enumerate(f):
         if i in first:
             continue
@@ -281,11 +301,11 @@ def reference_model(G_yu, targets: Sequence[ModeTarget] | None = None, *, f_max_
             raise TypeError(f"reference_model: targets must be ModeTarget objects, got {type(t).__name__}")
         if not (isinstance(t.index, int | np.integer) and 0 <= t.index < len(kept)):
             raise ValueError(f"reference_model: target index {t.index!r} out of range 0..{len(kept) - 1}")
-        if t.index in seen:
-            raise ValueError(f"reference_model: mode {t.index} is targeted twice")
-        seen.add(t.index)
         if t.alpha_end not in (-1, 1):
             raise ValueError(f"reference_model: alpha_end must be -1 or 1, got {t.alpha_end!r}")
+        if (t.index, t.alpha_end) in seen:
+            raise ValueError(f"reference_model: mode {t.index} is targeted twice at alpha = {t.alpha_end}")
+        seen.add((t.index, t.alpha_end))
         if not (np.isfinite(t.damping_factor) and t.damping_factor > 0):
             raise ValueError(f"reference_model: damping_factor must be positive, got {t.damping_factor!r}")
         if t.frequency_hz is not None and not (np.isfinite(t.frequency_hz) and t.frequency_hz > 0):
@@ -298,13 +318,16 @@ def reference_model(G_yu, targets: Sequence[ModeTarget] | None = None, *, f_max_
     A1 = np.zeros_like(A0)
     B, C = mf.B[idx, :], mf.C[:, idx]
     offsets = np.cumsum([0] + [mf.slices[k].stop - mf.slices[k].start for k in kept])
+    ends = {}
     for t in targets:
-        lam = eig[t.index]
-        lam_t = _target_eigenvalue(lam, t)
-        # lambda(alpha) = lam + (1 + s alpha)/2 (lam_t - lam): open loop at alpha = -s, target at s
-        mid = 0.5 * (lam + lam_t)
-        slope = 0.5 * t.alpha_end * (lam_t - lam)
-        i = offsets[t.index]
+        ends.setdefault(t.index, {})[t.alpha_end] = _target_eigenvalue(eig[t.index], t)
+    for index, at_end in ends.items():
+        lam = eig[index]
+        lo, hi = at_end.get(-1, lam), at_end.get(1, lam)
+        # lambda(alpha) = (lo + hi)/2 + alpha (hi - lo)/2: lo at alpha = -1, hi at alpha = 1
+        mid = 0.5 * (lo + hi)
+        slope = 0.5 * (hi - lo)
+        i = offsets[index]
         A0[i:i + 2, i:i + 2] = [[mid.real, mid.imag], [-mid.imag, mid.real]]
         A1[i:i + 2, i:i + 2] = [[slope.real, slope.imag], [-slope.imag, slope.real]]
     alpha = UReal(name, 0.0, range=(-1.0, 1.0))

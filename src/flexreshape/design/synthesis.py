@@ -249,7 +249,8 @@ def modal_initial(reference, order: int, n_meas: int, n_con: int, *, damping: fl
     if order < 2:
         A = -np.eye(order)
     else:
-        freqs = [abs(reference.open_loop_eigenvalues[t.index]) for t in reference.targets]
+        moved = dict.fromkeys(t.index for t in reference.targets)   # a mode targeted at both ends once
+        freqs = [abs(reference.open_loop_eigenvalues[i]) for i in moved]
         freqs = freqs or list(np.abs(reference.open_loop_eigenvalues))
         A = np.zeros((order, order))
         for k in range(order // 2):
