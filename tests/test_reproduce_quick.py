@@ -72,6 +72,15 @@ def test_quick_summary_covers_each_alpha_stage_and_experiment(quick_run):
     lo, hi = summary["stability_margin"]
     assert lo == pytest.approx(1 / summary["mu_peak_upper"]) and hi == pytest.approx(1 / summary["mu_peak_lower"])
     assert summary["mu_peak_lower"] <= summary["mu_peak_upper"] * (1 + 1e-9)
+    # the frequency-wise (Parrott) limit lies under the Hamiltonian norm of the designed loop at
+    # every alpha of the sweep; at the design's own alphas (nominal plants only in quick mode) the
+    # sweep's norm is the design's gamma, computed there by the certified multi-plant maximum
+    limit, achieved = summary["performance_limit_per_alpha"], summary["gamma_alpha_sweep"]
+    assert len(limit) == 21 and set(limit) == set(achieved)
+    for a in limit:
+        assert achieved[a] >= limit[a] * (1 - 1e-9), a
+    for a, g in summary["gamma_per_alpha"].items():
+        assert achieved[a] == pytest.approx(g, rel=1e-4), a
 
 
 def test_quick_report_and_controller_file_are_written(quick_run):

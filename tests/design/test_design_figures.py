@@ -38,7 +38,7 @@ def test_figure_writers_reject_bad_arguments(tmp_path, small):
 
 def test_the_limit_of_performance_figure_is_written_and_the_sweep_bounds_the_achieved_norm(tmp_path, small):
     from flexreshape.design import limit_sweep
-    from flexreshape.design.figures import figure13b_performance_limit
+    from flexreshape.design.figures import figure13_performance_limit
     from flexreshape.synthesis import LPVStateSpace
 
     K = LPVStateSpace(*_K())
@@ -47,11 +47,11 @@ def test_the_limit_of_performance_figure_is_written_and_the_sweep_bounds_the_ach
     stable = np.isfinite(sw.achieved)
     assert stable.any()
     assert np.all(sw.achieved[stable] >= sw.limit[stable] * (1 - 1e-9))
-    p = figure13b_performance_limit(tmp_path / "fig13b.png", small["G"], small["H"], small["W"], K, sw,
+    p = figure13_performance_limit(tmp_path / "fig13_limit.png", small["G"], small["H"], small["W"], K, sw,
                                     gamma=float(np.max(sw.achieved[stable])))
     assert _is_png_with_content(p)
     with pytest.raises(TypeError, match="sweep"):
-        figure13b_performance_limit(tmp_path / "x.png", small["G"], small["H"], small["W"], K,
+        figure13_performance_limit(tmp_path / "x.png", small["G"], small["H"], small["W"], K,
                                     limit_sweep(small["G"], small["H"], small["W"], [0.0]), gamma=1.0)
     with pytest.raises(ValueError, match="alphas"):
         limit_sweep(small["G"], small["H"], small["W"], [])

@@ -18,7 +18,7 @@ from .figures import (
     figure11_reference,
     figure12_controller,
     figure13_sensitivity,
-    figure13b_performance_limit,
+    figure13_performance_limit,
 )
 from .limits import bode_sensitivity_integral, limit_sweep, loop_sensitivity
 from .reference import ReferenceModel
@@ -48,7 +48,7 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
     G_exp : UncertainSystem or control.StateSpace, optional
         The design's plant. Given, the limit of performance and the achieved nominal norm are
         swept over ``sweep_alphas`` (summary ``performance_limit``, ``gamma_alpha_sweep``) and
-        ``fig13b_performance_limit.png`` is written.
+        ``fig13_performance_limit.png`` is written.
     sweep_alphas : array_like
 
     Returns
@@ -97,7 +97,7 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
     sweep = {}
     if G_exp is not None:
         sw = limit_sweep(G_exp, reference, weights, sweep_alphas, design.controller)
-        arts.append(figure13b_performance_limit(figs / "fig13b_performance_limit.png", G_exp, reference,
+        arts.append(figure13_performance_limit(figs / "fig13_performance_limit.png", G_exp, reference,
                                                 weights, design.controller, sw, gamma=design.gamma))
         k, j = int(np.argmax(sw.limit)), int(np.argmax(sw.achieved))
         sweep = {

@@ -1,5 +1,5 @@
 """PNG writers for the design figures of the paper: Fig. 11 (H(alpha)), Fig. 12 (K(alpha)),
-Fig. 13 (sensitivity and its algebraic bounds) and Fig. 13b (the frequency-wise limit of
+Fig. 13 (sensitivity and its algebraic bounds, and beside it the frequency-wise limit of
 performance against the achieved closed loop; not in the paper). Frequencies in Hz on log axes,
 gains in dB."""
 
@@ -19,7 +19,7 @@ from .reference import ReferenceModel  # noqa: E402
 from .weights import DesignWeights  # noqa: E402
 
 __all__ = ["figure11_reference", "figure12_controller", "figure13_sensitivity",
-           "figure13b_performance_limit"]
+           "figure13_performance_limit"]
 
 _ALPHAS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 
@@ -258,10 +258,10 @@ def figure13_sensitivity(path, G_yu, reference: ReferenceModel, weights: DesignW
     return p
 
 
-def figure13b_performance_limit(path, G_exp, reference: ReferenceModel, weights: DesignWeights,
+def figure13_performance_limit(path, G_exp, reference: ReferenceModel, weights: DesignWeights,
                                 controller, sweep: LimitSweep, *, gamma: float,
                                 alphas=(-1.0, 0.0, 1.0), f_range_hz=(1.0, 300.0)) -> Path:
-    """Fig. 13b: the limit of performance (:func:`performance_limit`) against the achieved loop.
+    """Fig. 13, second panel set: the limit of performance (:func:`performance_limit`) against the achieved loop.
 
     (a) per frequency, the smallest ``sigma_max`` of the weighted closed loop that any controller
     can reach, beside the achieved ``sigma_max(M(alpha, j w))``; (b) per alpha, the limit's peak
@@ -288,7 +288,7 @@ def figure13b_performance_limit(path, G_exp, reference: ReferenceModel, weights:
     """
     from .plant import closed_loop, generalized_plant
 
-    who = "figure13b_performance_limit"
+    who = "figure13_performance_limit"
     p = _check_path(path, who)
     if not isinstance(sweep, LimitSweep) or sweep.achieved is None:
         raise TypeError(f"{who}: sweep must be a LimitSweep computed with the controller")

@@ -16,6 +16,8 @@ _ROWS = [
     ("gamma", "Synthesis gamma (multi-model)", "gamma"),
     ("gamma_per_alpha", "gamma per alpha", None),
     ("hinfsyn_gamma_per_alpha", "Full-order (hinfsyn) level per alpha", None),
+    ("performance_limit", "Limit of performance: no LTI controller gets below (max over 21 alphas)", None),
+    ("gamma_alpha_sweep_max", "Nominal closed-loop norm, max over 21 alphas", "gamma"),
     ("controller_order", "Controller order", "controller_order"),
     ("mu_peak_upper", "Robust stability: peak mu, upper bound", "mu_peak_upper"),
     ("mu_peak_lower", "Robust stability: peak mu, lower bound", None),
