@@ -203,3 +203,21 @@ def test_performance_limit_rejects_bad_inputs(plate):
         performance_limit(gp, [-1.0, 2.0])
     with pytest.raises(ValueError, match="continuous"):
         performance_limit(control.c2d(control.ss(_resonance()), 1e-3), nmeas=1, ncon=1)
+
+
+def test_limit_sweep_warns_when_no_controller_can_meet_the_requirements(small):
+    import dataclasses
+
+    from flexreshape.design import limit_sweep, performance_limit, generalized_plant
+
+    # a 100x tighter effort bound: moving the first mode to 12 Hz (alpha = 1) needs more effort
+    # than any controller can spend
+    W = dataclasses.replace(small["W"], W_u=small["W"].W_u * 100.0)
+    with pytest.warns(RequirementConflictWarning, match="no controller reaches gamma < 1"):
+        sw = limit_sweep(small["G"], small["H"], W, [-1.0, 1.0])
+    gp = generalized_plant(small["G"], small["H"], W, alpha=1.0, epsilon=0.0)
+    assert sw.limit[1] == performance_limit(gp).peak > 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sw = limit_sweep(small["G"], small["H"], small["W"], [-1.0])   # the fixture's weights there: no conflict
+    assert sw.limit[0] < 1.0

@@ -463,7 +463,8 @@ class LimitSweep:
     achieved_frequency_hz: np.ndarray | None
 
 
-def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=None) -> LimitSweep:
+def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=None, *,
+                warn: bool = True) -> LimitSweep:
     """:func:`performance_limit` over frozen alphas, with the achieved nominal norm beside it.
 
     The design enforces its constraints at a grid of alphas (paper §3.1); this sweep checks the
@@ -478,10 +479,17 @@ def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=Non
     alphas : array_like of float in [-1, 1]
     controller : LPVStateSpace, optional
         ``K(alpha)`` with ``at(alpha)``; without it only the limit is computed.
+    warn : bool
+        Emit :class:`RequirementConflictWarning` where the limit exceeds 1.
 
     Returns
     -------
     LimitSweep
+
+    Warns
+    -----
+    RequirementConflictWarning
+        Where the limit exceeds 1: no controller meets the requirements (gamma < 1) there.
 
     Raises
     ------
@@ -513,6 +521,14 @@ def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=Non
                 g, w = hinf_norm(M)
                 ach.append(g)
                 fach.append(w / (2 * np.pi))
+    lim = np.array(lim)
+    if warn and np.any(lim > 1.0):
+        k = int(np.argmax(lim))
+        warnings.warn(
+            f"limit_sweep: no controller reaches gamma < 1 at {int(np.sum(lim > 1))} of {a.size} alphas "
+            f"(limit of performance {lim[k]:.3g} at alpha = {a[k]:g}, {flim[k]:.4g} Hz): the "
+            f"requirements conflict there; relax H(alpha), W_p or W_u", RequirementConflictWarning,
+            stacklevel=2)
     if controller is None:
-        return LimitSweep(a, np.array(lim), np.array(flim), None, None)
-    return LimitSweep(a, np.array(lim), np.array(flim), np.array(ach), np.array(fach))
+        return LimitSweep(a, lim, np.array(flim), None, None)
+    return LimitSweep(a, lim, np.array(flim), np.array(ach), np.array(fach))
