@@ -230,30 +230,30 @@ def design_stage(ctx: Context) -> dict:
     quick = ctx.config["quick"]
     # The full continuation with uncertainty samples takes most of an hour on two cores
     # (docs/design.md); until it is faster, reproduce tunes on the nominal plant per alpha.
-    opts = dict(n_samples=0, starts=1, max_iter=40 if quick else 600, step_iter=25 if quick else 60,
+    opts = dict(n_samples=0, starts=1, max_iter=40 if quick else 900, step_iter=25 if quick else 60,
                 lower_bound="none" if quick else "nominal", lower_bound_runs=1)
     if quick:
         # the quick mode checks the cycle, not the optimum: one intermediate grid width
         opts["continuation"] = (0.5,)
     else:
-        # the constraints hold at the frozen grid values only (paper §3.1); with the five grid
-        # values alone the loop at alpha = 0.1 came out unstable, so loops every 0.125 between
-        # them are kept stable as well (their tracking is weighted down by stability_weight)
+        # the constraints hold at the frozen grid values only (paper §3.1), but eq. (27) is a sup
+        # over alpha: plants every 0.125 between the five grid values, at full weight. With the
+        # five values alone the loop at alpha = 0.1 came out unstable (session 2), a controller
+        # pole passed near s = 0 at alpha = 0.2 when only their effort was unweighted (session 4),
+        # and with their tracking weighted 0.2 the nominal norm rose to 1.17 at alpha = 0.8
+        # between grid values whose gamma was 0.9955 (session 5; docs/design.md)
         opts["stability_alphas"] = (-0.875, -0.75, -0.625, -0.375, -0.25, -0.125,
                                     0.125, 0.25, 0.375, 0.625, 0.75, 0.875)
-        # ... and their coil-voltage (effort) bound at full weight: with it only at the grid
-        # values, a real controller pole passed near s = 0 at alpha = 0.2 (|K(0)| = 1.9e4 V/rad,
-        # mu 1.55 at 1e-4 Hz) in a full run (docs/design.md)
-        opts["stability_effort_weight"] = 1.0
+        opts["stability_weight"] = 1.0
         # hinfstruct's fast path: numerically minimal closed loops and a warm-started certified
         # max (0.69-0.87x the CPU on the paper-size benchmark, gammas within the run-to-run
         # spread; docs/synthesis.md)
         opts.update(minimal=True, warm_start=True)
         # Start: a stable tridiagonal K0 with its poles at the modes that H(alpha) moves (K1 = 0),
-        # on the full alpha grid. On the LPM-identified G_exp of order 14 (seed 0) it reached
-        # gamma 1.56 after 300 iterations and 1.435 after 600 (mu peak 3.34 -> 1.52, coil RMS at
-        # alpha = 1 within the limit), where the width continuation from K = 0 ended at 8.1 and
-        # eight random starts at 4.1 (docs/design.md).
+        # on the full alpha grid. On the LPM-identified G_exp of order 14 (seed 0) and the
+        # session-3 H(alpha) it reached gamma 1.56 after 300 iterations and 1.435 after 600, where
+        # the width continuation from K = 0 ended at 8.1 and eight random starts at 4.1; on the
+        # session-5 H(alpha) with 17 full plants, 1.047 after 600 and 1.008 after 900 (docs/design.md).
         ny, nu = G_exp.shape
         opts["initial"] = LPVStateSpace(*modal_initial(ref, 6, ny, nu, damping=0.3,
                                                        rng=ctx.config["seed"]))
@@ -263,7 +263,9 @@ def design_stage(ctx: Context) -> dict:
         # a constant D took gamma from 1.56 to 4.02; restricted to the limiting block, the full
         # run's mu peak went below 1 (0.967 over 21 alphas) for gamma 1.445 -> 1.653
         # (docs/design.md, docs/status.md).
-        opts.update(robust_alphas=(-0.5, 0.0, 0.5, 1.0), robust_blocks="auto",
+        # alpha = -1 joined in session 5: now that H(-1) damps the first mode as well, a design
+        # without a channel there had mu 1.04 at alpha = -1 (0.31 in session 4; docs/design.md)
+        opts.update(robust_alphas=(-1.0, -0.5, 0.0, 0.5, 1.0), robust_blocks="auto",
                     robust_level=ctx.config.get("robust_level", 0.8), robust_rounds=3,
                     robust_iter=150, robust_max=8)
     ctx.log(f"    reference model with {ref.repetitions} alpha repetitions; tuning K(alpha) "
