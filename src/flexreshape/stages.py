@@ -264,10 +264,12 @@ def design_stage(ctx: Context) -> dict:
         # run's mu peak went below 1 (0.967 over 21 alphas) for gamma 1.445 -> 1.653
         # (docs/design.md, docs/status.md).
         # alpha = -1 joined in session 5: now that H(-1) damps the first mode as well, a design
-        # without a channel there had mu 1.04 at alpha = -1 (0.31 in session 4; docs/design.md)
+        # without a channel there had mu 1.04 at alpha = -1 (0.31 in session 4). Room for all ten
+        # extremes (5 alphas x mod_im1 = +-1): with 8, mu was 0.968 for gamma 1.052, with 10
+        # 0.881 for 1.058 (docs/design.md)
         opts.update(robust_alphas=(-1.0, -0.5, 0.0, 0.5, 1.0), robust_blocks="auto",
                     robust_level=ctx.config.get("robust_level", 0.8), robust_rounds=3,
-                    robust_iter=150, robust_max=8)
+                    robust_iter=150, robust_max=10)
     ctx.log(f"    reference model with {ref.repetitions} alpha repetitions; tuning K(alpha) "
             f"({'quick' if quick else 'full'} settings)")
     def say(msg):

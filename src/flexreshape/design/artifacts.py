@@ -30,7 +30,7 @@ __all__ = ["write_design_artifacts"]
 
 def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: DesignWeights,
                            design: ReshapingDesign, *, dt: float = 5e-4, G_exp=None,
-                           sweep_alphas=np.linspace(-1.0, 1.0, 21)) -> dict:
+                           sweep_alphas=None) -> dict:
     """Write ``figures/fig11_reference.png``, ``fig12_controller.png``, ``fig13_sensitivity.png``,
     ``controller.json`` and ``controller.c`` under ``out_dir``; return the summary for ``summary.json``.
 
@@ -49,7 +49,8 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         The design's plant. Given, the limit of performance and the achieved nominal norm are
         swept over ``sweep_alphas`` (summary ``performance_limit``, ``gamma_alpha_sweep``) and
         ``fig13_performance_limit.png`` is written.
-    sweep_alphas : array_like
+    sweep_alphas : array_like, optional
+        Default: 21 values from -1 to 1 (the mu sweep's grid).
 
     Returns
     -------
@@ -96,7 +97,8 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         bode[f"{a:g}"] = bode_sensitivity_integral(L).value if stable else None
     sweep = {}
     if G_exp is not None:
-        sw = limit_sweep(G_exp, reference, weights, sweep_alphas, design.controller)
+        alphas = np.linspace(-1.0, 1.0, 21) if sweep_alphas is None else sweep_alphas
+        sw = limit_sweep(G_exp, reference, weights, alphas, design.controller)
         arts.append(figure13_performance_limit(figs / "fig13_performance_limit.png", G_exp, reference,
                                                 weights, design.controller, sw, gamma=design.gamma))
         k, j = int(np.argmax(sw.limit)), int(np.argmax(sw.achieved))
