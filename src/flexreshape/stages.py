@@ -267,9 +267,12 @@ def design_stage(ctx: Context) -> dict:
         # without a channel there had mu 1.04 at alpha = -1 (0.31 in session 4). Room for all ten
         # extremes (5 alphas x mod_im1 = +-1): with 8, mu was 0.968 for gamma 1.052, with 10
         # 0.881 for 1.058 (docs/design.md)
+        # The channels do not bound mu (four of seven session-5 variants ended above 1), so the
+        # rounds end with an acceptance test: mu at the robust alphas below 0.95, else up to two
+        # more rounds at 0.9 x the level (about 14 s per test)
         opts.update(robust_alphas=(-1.0, -0.5, 0.0, 0.5, 1.0), robust_blocks="auto",
                     robust_level=ctx.config.get("robust_level", 0.8), robust_rounds=3,
-                    robust_iter=150, robust_max=10)
+                    robust_iter=150, robust_max=10, robust_accept=0.95, robust_extra=2)
     ctx.log(f"    reference model with {ref.repetitions} alpha repetitions; tuning K(alpha) "
             f"({'quick' if quick else 'full'} settings)")
     def say(msg):

@@ -162,6 +162,38 @@ def test_auto_robust_blocks_screen_only_the_blocks_that_limit_the_margin(small):
         assert set(rec["real_values"]) <= limiting
 
 
+def test_robust_acceptance_checks_mu_and_adds_rounds_while_it_fails(small):
+    import re
+
+    from flexreshape.design import design_controller
+
+    kw = dict(alphas=(-1.0, 0.0, 1.0), n_samples=0, max_iter=30, step_iter=15, continuation=(0.5,),
+              lower_bound="none", seed=0, robust_alphas=(0.0, 1.0), robust_level=0.05, robust_rounds=1,
+              robust_iter=10, robust_max=2)
+    # a level no design reaches: one check, one extra round at 0.9 x the level, then it stops
+    log = []
+    design_controller(small["G_exp"], small["H"], small["W"], robust_accept=1e-6, robust_extra=1,
+                      progress=log.append, **kw)
+    assert sum("robust acceptance" in m for m in log) == 1
+    assert [m.split(":")[0] for m in log if m.startswith("robust round")] == ["robust round 1", "robust round 2"]
+    assert any(m.startswith("robust round 2") and "at or above 0.045" in m for m in log)
+    # a level every design passes: the check runs once, no extra round, and the mu it reports is
+    # the largest mu upper bound over the robust alphas (against the analysis stage's dense grid,
+    # about 6x the points around each lightly damped pole)
+    log = []
+    d = design_controller(small["G_exp"], small["H"], small["W"], robust_accept=1e9, robust_extra=3,
+                          progress=log.append, **kw)
+    checks = [m for m in log if "robust acceptance" in m]
+    assert len(checks) == 1 and not any(m.startswith("robust round 2") for m in log)
+    reported = float(re.search(r"mu upper bound ([0-9.eE+-]+)", checks[0]).group(1))
+    from flexreshape.design.robustness import analysis_frequencies
+
+    loops = [design_closed_loop(small["G_exp"], small["H"], small["W"], d.controller, a) for a in (0.0, 1.0)]
+    dense = max(np.max(robust_stability(M, analysis_frequencies([M])).mu_upper)
+                for M in loops)
+    assert reported == pytest.approx(dense, rel=1e-2)
+
+
 def test_robust_phase_rejects_bad_arguments(small):
     from flexreshape.design import design_controller
 
@@ -173,6 +205,10 @@ def test_robust_phase_rejects_bad_arguments(small):
         design_controller(*args, robust_alphas=(0.0,), robust_level=0.0, **kw)
     with pytest.raises(ValueError, match="design_controller: robust_alphas needs a G_exp"):
         design_controller(small["G"], small["H"], small["W"], robust_alphas=(0.0,), **kw)
+    with pytest.raises(ValueError, match="design_controller: robust_accept must be None or a positive"):
+        design_controller(*args, robust_alphas=(0.0,), robust_accept=-1.0, **kw)
+    with pytest.raises(ValueError, match="design_controller: robust_extra must be an integer"):
+        design_controller(*args, robust_alphas=(0.0,), robust_extra=1.5, **kw)
     with pytest.raises(ValueError, match="design_controller: robust_blocks must be None, 'auto'"):
         design_controller(*args, robust_alphas=(0.0,), robust_blocks="all", **kw)
     with pytest.raises(ValueError, match="design_controller: robust_blocks must name real blocks"):

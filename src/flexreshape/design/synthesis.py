@@ -277,7 +277,8 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                       stability_effort_weight: float | None = None,
                       robust_alphas: Sequence[float] = (), robust_level: float = 0.9,
                       robust_rounds: int = 2, robust_iter: int = 150, robust_max: int = 6,
-                      robust_blocks=None, verbose: bool = False, progress=None, **hinfstruct_options) -> ReshapingDesign:
+                      robust_blocks=None, robust_accept: float | None = None, robust_extra: int = 2,
+                      verbose: bool = False, progress=None, **hinfstruct_options) -> ReshapingDesign:
     """Tune the structured LPV controller K(alpha) of eq. (23) on the multi-model problem (27).
 
     Parameters
@@ -348,6 +349,14 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         worst case sits at one frequency (the first bending mode's frequency; docs/design.md) and
         far too conservative for others (6.5 against a mu of 1.2), so screening every block
         spends the design on channels that do not set the margin.
+    robust_accept : float, optional
+        Acceptance test after the robust rounds: the mu upper bound of every robust alpha's
+        closed loop (combined uncertainty, a coarse grid dense at the loop's lightly damped poles:
+        0.1 % below the certified sweep on the twin) must lie below it. Each failure runs one more
+        round at 0.9 times the last level, at most ``robust_extra`` times. None (default): the
+        rounds are not checked (the constant-D channels alone do not bound mu: in docs/design.md
+        four of seven designs ended above 1).
+    robust_extra : int
     verbose : bool
     progress : callable(str), optional
         Receives a line per continuation step and every 25 optimiser iterations (the pipeline
@@ -399,6 +408,11 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
     if r_alphas.size:
         if not (np.isscalar(robust_level) and 0 < robust_level <= 1):
             raise ValueError(f"{who}: robust_level must lie in (0, 1], got {robust_level!r}")
+        if robust_accept is not None and (isinstance(robust_accept, bool) or not np.isscalar(robust_accept)
+                                          or not robust_accept > 0):
+            raise ValueError(f"{who}: robust_accept must be None or a positive mu level, got {robust_accept!r}")
+        if isinstance(robust_extra, bool) or not isinstance(robust_extra, int | np.integer) or robust_extra < 0:
+            raise ValueError(f"{who}: robust_extra must be an integer >= 0, got {robust_extra!r}")
         if not isinstance(G_exp, UncertainSystem) or not any(b.kind in ("complex", "full")
                                                              for b in G_exp.blocks):
             raise ValueError(f"{who}: robust_alphas needs a G_exp with complex uncertainty blocks")
@@ -497,7 +511,7 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         res, robust = _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, ncon,
                                     order, rng, robust_alphas, robust_level, robust_rounds,
                                     robust_iter, robust_max, robust_blocks, say, verbose,
-                                    hinfstruct_options)
+                                    hinfstruct_options, accept=robust_accept, n_extra=robust_extra)
     per_alpha = np.array([np.max(res.gammas[g]) for g in groups])
     lb = np.full(grid.size, np.nan)
     reported = np.full(grid.size, np.nan)
@@ -545,9 +559,28 @@ def _limiting_real_blocks(G_exp, reference, weights, K, alphas, say, threshold: 
     return sorted(names, key=lambda n: -names[n])
 
 
+def _coarse_mu(G_exp, reference, weights, K, alphas) -> tuple[float, float]:
+    """Largest mu upper bound (combined uncertainty) over the closed loops at ``alphas`` on a
+    coarse grid dense at their lightly damped poles, and its alpha (inf if a loop is unstable)."""
+    from flexreshape.analysis import robust_stability
+
+    from .robustness import analysis_frequencies, design_closed_loop
+
+    worst = (-np.inf, np.nan)
+    for a in alphas:
+        M = design_closed_loop(G_exp, reference, weights, K, float(a))
+        if np.max(np.linalg.eigvals(M.nominal().A).real) >= 0:
+            return np.inf, float(a)
+        rs = robust_stability(M, omega=analysis_frequencies([M], n_log=60, n_per_mode=7))
+        worst = max(worst, (float(np.max(rs.mu_upper)), float(a)))
+    return worst
+
+
 def _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, ncon, order, rng,
-                  robust_alphas, level, rounds, n_iter, n_max, blocks, say, verbose, options):
-    """Rounds of screening, D fitting and re-tuning with complex-channel plants (R1)."""
+                  robust_alphas, level, rounds, n_iter, n_max, blocks, say, verbose, options,
+                  accept=None, n_extra=0):
+    """Rounds of screening, D fitting and re-tuning with complex-channel plants (R1), then the
+    optional mu acceptance test with extra rounds."""
     from .robust_channels import (
         channel_loop,
         complex_channel,
@@ -558,14 +591,24 @@ def _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, nc
 
     r_alphas = np.asarray(robust_alphas, dtype=float).ravel()
     gamma_nom = float(res.gamma)
-    scale = gamma_nom / level
     chosen, records, last_d = [], (), {}
     if isinstance(blocks, str):
         blocks = _limiting_real_blocks(G_exp, reference, weights, res.controller, r_alphas, say)
         say(f"robust blocks from the margin sensitivity: {blocks}")
         if not blocks:
             return res, records
-    for rnd in range(int(rounds)):
+    rnd, planned = 0, int(rounds)
+    while True:
+        if rnd >= planned:
+            if accept is None or rnd >= planned + int(n_extra):
+                break
+            mu, at = _coarse_mu(G_exp, reference, weights, res.controller, r_alphas)
+            say(f"robust acceptance: mu upper bound {mu:.4g} (alpha {at:+g}) against {accept:g}")
+            if mu < accept:
+                break
+            level *= 0.9
+        rnd += 1
+        scale = gamma_nom / level
         K = res.controller
         found = screen_real_samples(G_exp, reference, weights, K, r_alphas, level=level,
                                     names=blocks, nmeas=nmeas, ncon=ncon)
@@ -573,9 +616,9 @@ def _robust_phase(G_exp, reference, weights, res, plants, plant_alpha, nmeas, nc
         new = [(a, v) for g, a, v in found if (a, tuple(sorted(v.items()))) not in known
                and np.isfinite(g)]
         chosen += new[:max(0, n_max - len(chosen))]
-        say(f"robust round {rnd + 1}: {len(found)} real extremes at or above {level:g} "
+        say(f"robust round {rnd}: {len(found)} real extremes at or above {level:g} "
             f"(worst {found[0][0]:.4g} at alpha {found[0][1]:+g}, {found[0][2]})" if found else
-            f"robust round {rnd + 1}: every real extreme below {level:g}")
+            f"robust round {rnd}: every real extreme below {level:g}")
         if not found or not chosen:
             break
         channels = [complex_channel(G_exp, reference, weights, a, v) for a, v in chosen]
