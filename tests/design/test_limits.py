@@ -172,7 +172,7 @@ def test_performance_limit_equals_a_direct_minimisation_over_the_controller_resp
     nmeas, ncon = 2, 2                      # P12 3x2, P21 2x3: both blocks of Parrott matter
     w = np.array([0.3, 1.0, 4.0])
     lim = performance_limit(P, w, nmeas=nmeas, ncon=ncon, refine=False)
-    for wk, b in zip(w, lim.bound):
+    for wk, b in zip(w, lim.bound, strict=True):
         F = P.D + P.C @ np.linalg.solve(1j * wk * np.eye(5) - P.A, P.B)
         assert b == pytest.approx(_parrott(F, nmeas, ncon))
         assert b == pytest.approx(_brute_force_min(F, nmeas, ncon, rng), rel=1e-5)
@@ -208,7 +208,7 @@ def test_performance_limit_rejects_bad_inputs(plate):
 def test_limit_sweep_warns_when_no_controller_can_meet_the_requirements(small):
     import dataclasses
 
-    from flexreshape.design import limit_sweep, performance_limit, generalized_plant
+    from flexreshape.design import generalized_plant, limit_sweep, performance_limit
 
     # a 100x tighter effort bound: moving the first mode to 12 Hz (alpha = 1) needs more effort
     # than any controller can spend

@@ -17,8 +17,8 @@ from .discrete import discretise_design, write_design_controller
 from .figures import (
     figure11_reference,
     figure12_controller,
-    figure13_sensitivity,
     figure13_performance_limit,
+    figure13_sensitivity,
 )
 from .limits import bode_sensitivity_integral, limit_sweep, loop_sensitivity
 from .reference import ReferenceModel
@@ -108,11 +108,11 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
             "performance_limit": float(sw.limit[k]),
             "performance_limit_alpha": float(sw.alphas[k]),
             "performance_limit_frequency_hz": float(sw.limit_frequency_hz[k]),
-            "performance_limit_per_alpha": {f"{a:g}": float(v) for a, v in zip(sw.alphas, sw.limit)},
+            "performance_limit_per_alpha": {f"{a:g}": float(v) for a, v in zip(sw.alphas, sw.limit, strict=True)},
             # eq. (27) is a sup over alpha; the design enforces it on its grid only
             "gamma_alpha_sweep_max": float(sw.achieved[j]),
             "gamma_alpha_sweep_alpha": float(sw.alphas[j]),
-            "gamma_alpha_sweep": {f"{a:g}": float(v) for a, v in zip(sw.alphas, sw.achieved)},
+            "gamma_alpha_sweep": {f"{a:g}": float(v) for a, v in zip(sw.alphas, sw.achieved, strict=True)},
         }
     summary = {
         "gamma": design.gamma,

@@ -535,20 +535,29 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                            time.perf_counter() - t0, robust)
 
 
-def _limiting_real_blocks(G_exp, reference, weights, K, alphas, say, threshold: float = 10.0) -> list:
-    """Real blocks with at least ``threshold`` % of the mu margin sensitivity at some alpha."""
+def _coarse_robust_stability(G_exp, reference, weights, K, alpha):
+    """``(M, robust_stability(M))`` of the design loop at ``alpha`` on a coarse grid dense at its
+    lightly damped poles (``rs`` is None when the nominal loop is unstable)."""
     from flexreshape.analysis import robust_stability
-    from flexreshape.analysis.sensitivity import margin_sensitivity
 
     from .robustness import analysis_frequencies, design_closed_loop
+
+    M = design_closed_loop(G_exp, reference, weights, K, float(alpha))
+    if np.max(np.linalg.eigvals(M.nominal().A).real) >= 0:
+        return M, None
+    return M, robust_stability(M, omega=analysis_frequencies([M], n_log=60, n_per_mode=7))
+
+
+def _limiting_real_blocks(G_exp, reference, weights, K, alphas, say, threshold: float = 10.0) -> list:
+    """Real blocks with at least ``threshold`` % of the mu margin sensitivity at some alpha."""
+    from flexreshape.analysis.sensitivity import margin_sensitivity
 
     real = {b.name for b in G_exp.blocks if b.kind == "real"}
     names: dict = {}
     for a in alphas:
-        M = design_closed_loop(G_exp, reference, weights, K, float(a))
-        if np.max(np.linalg.eigvals(M.nominal().A).real) >= 0:
+        M, rs = _coarse_robust_stability(G_exp, reference, weights, K, a)
+        if rs is None:
             continue  # no margin to share out: the nominal loop itself is unstable
-        rs = robust_stability(M, omega=analysis_frequencies([M], n_log=60, n_per_mode=7))
         sens = margin_sensitivity(M, [rs.critical_frequency])
         for n, p in sens.percent.items():
             if n in real and p >= threshold:
@@ -562,16 +571,11 @@ def _limiting_real_blocks(G_exp, reference, weights, K, alphas, say, threshold: 
 def _coarse_mu(G_exp, reference, weights, K, alphas) -> tuple[float, float]:
     """Largest mu upper bound (combined uncertainty) over the closed loops at ``alphas`` on a
     coarse grid dense at their lightly damped poles, and its alpha (inf if a loop is unstable)."""
-    from flexreshape.analysis import robust_stability
-
-    from .robustness import analysis_frequencies, design_closed_loop
-
     worst = (-np.inf, np.nan)
     for a in alphas:
-        M = design_closed_loop(G_exp, reference, weights, K, float(a))
-        if np.max(np.linalg.eigvals(M.nominal().A).real) >= 0:
+        _, rs = _coarse_robust_stability(G_exp, reference, weights, K, a)
+        if rs is None:
             return np.inf, float(a)
-        rs = robust_stability(M, omega=analysis_frequencies([M], n_log=60, n_per_mode=7))
         worst = max(worst, (float(np.max(rs.mu_upper)), float(a)))
     return worst
 
