@@ -232,3 +232,34 @@ def test_messages_that_count_drive_the_progress_of_their_stage(tmp_path):
     say("start 0 hinf iteration 25: 3.2885")
     assert said[0] == "    robust stability [modal] alpha = +1.00 (6/12): mu in [1.573, 1.591]" and len(said) == 3
     assert seen == [("", 6, 12, "robust stability"), ("", 1, 2, "worst-case gain")]
+
+
+def test_a_packaged_file_is_checked_in_the_package_that_reads_the_record(tmp_path, monkeypatch):
+    """A record made by one checkout names a packaged file (the default recipe or structure) by
+    its place in the package, so another checkout compares its own copy: a changed copy there
+    reruns the stage even while the first checkout's file still exists unchanged."""
+    a, b = tmp_path / "checkout_a", tmp_path / "checkout_b"
+    for root, text in ((a, "x = 1\n"), (b, "x = 2\n")):
+        (root / "recipes").mkdir(parents=True)
+        (root / "recipes" / "r.toml").write_text(text)
+    calls = []
+
+    def reads(ctx):
+        calls.append(1)
+        ctx.input_file(pipeline._package_root() / "recipes" / "r.toml")
+        return {"summary": {}}
+
+    st = [Stage("s", reads, (), 0, "s")]
+    out = tmp_path / "run"
+    monkeypatch.setattr(pipeline, "_package_root", lambda: a)
+    assert run_stages(st, _quiet(out, {})) == {"s": "done"}
+    rec, _ = read_record(out, "s")
+    assert list(rec["inputs"]) == ["package:recipes/r.toml"]
+    assert run_stages(st, _quiet(out, {})) == {"s": "cached"}
+    monkeypatch.setattr(pipeline, "_package_root", lambda: b)  # the other checkout: its file differs
+    assert run_stages(st, _quiet(out, {})) == {"s": "done"} and len(calls) == 2
+    monkeypatch.setattr(pipeline, "_package_root", lambda: a)  # back: a's "x = 1" is not the recorded "x = 2"
+    assert run_stages(st, _quiet(out, {})) == {"s": "done"}
+    (b / "recipes" / "r.toml").write_text("x = 1\n")  # b's copy now equals a's: either checkout reuses
+    monkeypatch.setattr(pipeline, "_package_root", lambda: b)
+    assert run_stages(st, _quiet(out, {})) == {"s": "cached"} and len(calls) == 3

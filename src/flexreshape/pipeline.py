@@ -212,6 +212,41 @@ def _rel(out: Path, p: Path) -> str:
     return Path(os.path.relpath(p, out)).as_posix()
 
 
+PACKAGE_PREFIX = "package:"
+
+
+def _package_root() -> Path:
+    return Path(__file__).resolve().parent
+
+
+def _input_key(root: Path, p: Path) -> str:
+    """How a record names an input file: relative inside the run directory, ``package:REL`` for a
+    file of the installed flexreshape package (a packaged recipe or structure file; resolved
+    against the package that checks the record, so that another checkout or installation compares
+    its own copy), else the absolute path."""
+    pkg = _package_root()
+    if p.is_relative_to(root):
+        return _rel(root, p)
+    if p.is_relative_to(pkg):
+        return PACKAGE_PREFIX + _rel(pkg, p)
+    return str(p)
+
+
+def _input_path(out: Path, key: str) -> Path:
+    """The file a record's input key names (the inverse of :func:`_input_key`)."""
+    if key.startswith(PACKAGE_PREFIX):
+        return _package_root() / key[len(PACKAGE_PREFIX):]
+    return Path(key) if key.startswith("/") else out / key
+
+
+def _valid_input_key(key) -> bool:
+    if not isinstance(key, str):
+        return False
+    if key.startswith(PACKAGE_PREFIX):
+        return _safe_rel(key[len(PACKAGE_PREFIX):])
+    return key.startswith("/") or _safe_rel(key)
+
+
 def _safe_rel(rel) -> bool:
     """A path a record may name inside the run directory (no escape, not the state directory)."""
     if not isinstance(rel, str) or not rel or rel.startswith("/") or "\\" in rel:
@@ -374,8 +409,8 @@ class Context:
         p = Path(path).resolve()
         if self._run is not None:
             root = self.out.resolve()
-            key = _rel(root, p) if p.is_relative_to(root) else str(p)
-            if not (key.startswith("/") or _safe_rel(key)):
+            key = _input_key(root, p)
+            if not _valid_input_key(key):
                 raise UnverifiedInput(f"{p}: a stage's input cannot lie in {root / STATE_DIR}")
             self._run.inputs[key] = _hash_or_none(p)
         return p
@@ -423,7 +458,7 @@ def _field_problem(rec: dict, name: str) -> str | None:
     if not all(_is_hash(v, none_ok=True) for v in rec["upstream"].values()):
         return "bad upstream digest"
     for path, h in rec["inputs"].items():
-        if not _is_hash(h, none_ok=True) or not (path.startswith("/") or _safe_rel(path)):
+        if not _is_hash(h, none_ok=True) or not _valid_input_key(path):
             return f"bad input entry {path!r}"
     for rel, h in rec["outputs"].items():
         if not _is_hash(h) or not _safe_rel(rel):
@@ -502,8 +537,7 @@ def _stale_reason(out: Path, rec: dict, config, code: str, upstream: dict) -> st
                 return f"its input stage {n} has no valid result now"
             return f"its input stage {n} has a result now" if was is None else f"its input stage {n} changed"
     for path, h in rec["inputs"].items():
-        p = Path(path) if path.startswith("/") else out / path
-        cur = _hash_or_none(p)
+        cur = _hash_or_none(_input_path(out, path))
         if cur != h:
             what = "is missing" if cur is None else ("appeared" if h is None else "changed")
             return f"input {path} {what} since it ran"
