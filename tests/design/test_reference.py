@@ -163,3 +163,30 @@ def test_a_fitted_cluster_at_the_first_mode_merges_into_one_target_pole():
     assert [t.index for t in paper_mode_targets(mf.frequencies_hz) if t.alpha_end == 1] == [0]
     with pytest.raises(ValueError, match="damping"):
         paper_mode_targets(mf.frequencies_hz, [0.01, 0.02])
+
+
+def test_two_resolved_actuator_modes_cost_eight_repetitions_and_no_fewer():
+    """The paper's n_H = 6 counts three changed pairs (its G_exp shows one actuator mode at 35 Hz);
+    a plant whose two actuator modes are resolved, as the twin's (33.2 and 36.3 Hz), has four.
+    Each pair whose real and imaginary parts both move affinely needs rank 2 in alpha (a rank-1
+    change keeps f^2 + g^2 affine, which forces df = dg = 0), so n_H = 8 is the minimum: the
+    numerical rank of the alpha coefficient of the frozen models' matrices is 8."""
+    from synthetic import nominal_plant
+
+    from flexreshape.design.reference import paper_mode_targets
+
+    modes = (MODES[0], (33.2, 0.010, 0.9, -0.7, 6.0e-3), (36.3, 0.012, -0.8, 0.9, 5.0e-3), *MODES[2:])
+    G = nominal_plant(modes)
+    mf = modal_form(G)
+    H = reference_model(G, paper_mode_targets(mf.frequencies_hz, mf.damping))
+    assert H.n_modes == 5 and H.repetitions == 8
+    H0, H1 = H.at(0.0), H.at(1.0)
+    coef = np.block([[H1.A - H0.A, H1.B - H0.B], [H1.C - H0.C, H1.D - H0.D]])
+    sv = np.linalg.svd(coef, compute_uv=False)
+    assert int(np.sum(sv > 1e-9 * sv[0])) == 8
+    # the LFT with that many repetitions reproduces every frozen model
+    w = 2 * np.pi * np.geomspace(2, 100, 60)
+    for a in (-1.0, -0.3, 0.6):
+        ref = H.at(a)(1j * w)
+        got = H.usys.substitute({"alpha": a}).nominal()(1j * w)
+        assert np.max(np.abs(got - ref)) <= 1e-8 * np.max(np.abs(ref))
