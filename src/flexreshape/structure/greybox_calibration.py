@@ -1,7 +1,8 @@
 """The pipeline's grey-box calibration: ``calibrate_greybox`` (MAP form of eq. 21, Figs. 7b, 8).
 
 Two changes make eq. (21) informative on a structure whose first mode is damped far less than the
-eps band is wide (docs/greybox.md §1): the models are compared on the line Re s = sigma (the
+eps band is wide (docs/greybox.md, "Why the shifted line and the prior"): the models are compared
+on the line Re s = sigma (the
 exponentially weighted error, every resonance broadened by sigma; sigma from ``auto_shift``), and a
 log-normal prior centred on the nominal values is added (a MAP estimate). ``calibrate_greybox``
 runs a continuation over decreasing shifts, then eq. (21) with the growing sample set at sigma
@@ -119,8 +120,8 @@ def calibrate_greybox(G_exp: UncertainSystem, *, truth=None, epsilon: float = 0.
        prior_scale * gamma_0 / n (gamma_0: the nominal model's error at sigma, n parameters):
        a deviation of one prior standard deviation in every parameter costs prior_scale gamma_0.
     Both solves use the same prior, so the result is a MAP estimate with a log-normal prior
-    centred on basis_params. docs/greybox.md §3 says why eq. (21) on the imaginary axis, without
-    prior, moves this model away from the truth.
+    centred on basis_params. docs/greybox.md, "Why the shifted line and the prior", says why
+    eq. (21) on the imaginary axis, without prior, moves this model away from the truth.
 
     Parameters
     ----------

@@ -193,7 +193,8 @@ def auto_shift(G: control.StateSpace, *, zeta_min: float = 0.01,
     is below zeta_min (0 if there is none). A mode at w_i gets the extra damping sigma / w_i on the
     shifted line (:func:`shift_system`), i.e. every mode gets a half-power half-width of at least
     sigma (rad/s); the lowest mode, the most lightly damped in absolute terms and the largest
-    weighted peak, is the one whose eps band is wider than its resonance (docs/greybox.md §3).
+    weighted peak, is the one whose eps band is wider than its resonance (docs/greybox.md, "Why the
+    shifted line and the prior").
 
     Parameters
     ----------

@@ -208,7 +208,7 @@ def greybox_identify(G_exp: UncertainSystem, parameters: Sequence[str] = DEFAULT
     found by ``worst_case_gain`` over the whole eps set). shift = 0 and prior_weight = 0 is eq. (21)
     as printed; shift > 0 compares the models on the line Re s = shift (:func:`shift_system`), the
     prior term makes the solution a MAP estimate with a log-normal prior centred on the nominal
-    values of basis_params (docs/greybox.md §3).
+    values of basis_params (docs/greybox.md, "Why the shifted line and the prior").
 
     Parameters
     ----------
