@@ -1,4 +1,4 @@
-"""The design cycle of the paper as stages with artifacts on disk (design.md §2 and §6), and the
+"""The design cycle of the paper as stages with artifacts on disk, and the
 content-addressed cache that decides what is current in a run directory.
 
 A stage runs with a :class:`Context`. It reads the run directory through ``ctx.input`` (the

@@ -1,7 +1,7 @@
-"""The stages of ``flexreshape reproduce`` on the digital twin (design.md §2 data flow).
+"""The stages of ``flexreshape reproduce`` on the digital twin.
 
 Each stage returns ``{"summary": {...}, "artifacts": [...]}``; values in ``summary`` go to
-``summary.json`` under the keys of design.md §3. A stage whose building blocks have not landed
+``summary.json``, which the report reads. A stage whose building blocks have not landed
 raises :class:`~flexreshape.pipeline.StageMissing` and writes nothing; the stage commands of
 the CLI call the same functions on a user's run directory.
 
@@ -509,7 +509,7 @@ def default_stages() -> list[Stage]:
 def reproduce(out, *, quick=False, force=False, seed=0, log=None, debug=False, config=None,
               on_progress=None) -> dict:
     """Run the whole cycle (:func:`default_stages`) on the digital twin into the run directory
-    ``out`` and return its summary (design.md §6). ``config`` replaces
+    ``out`` and return its summary. ``config`` replaces
     :func:`~flexreshape.pipeline.default_config` (``quick`` and ``seed`` are then ignored).
     ``log``: where the progress lines go (default: the ``flexreshape`` logger at INFO);
     ``on_progress``: :attr:`~flexreshape.pipeline.Context.on_progress`."""

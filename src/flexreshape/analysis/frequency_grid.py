@@ -51,7 +51,8 @@ def analysis_grid(
 
     References
     ----------
-    design.md §4 (dense placement around lightly damped modes).
+    Dense placement around lightly damped modes: a resonance of damping zeta has half-power
+    bandwidth 2 zeta omega, which the grid must resolve.
     """
     p = continuous_poles(A, dt)
     mags = np.abs(p[np.abs(p) > 0])

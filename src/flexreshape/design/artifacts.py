@@ -64,7 +64,7 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
 
     References
     ----------
-    Paper Figs. 11-13, eqs. (22)-(29); issue 7 items 7-8.
+    Paper Figs. 11-13, eqs. (22)-(29).
     """
     if not isinstance(out_dir, str | Path):
         raise TypeError(f"out_dir must be a str or Path, got {type(out_dir).__name__}")

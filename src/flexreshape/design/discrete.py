@@ -10,8 +10,8 @@ transform of the continuous affine K(alpha) evaluated for the alpha of each samp
 (:class:`~flexreshape.runtime.TustinExactController`).  Beside it, the least-squares affine fit
 ``Kd0 + alpha Kd1`` of the frozen Tustin matrices (:func:`~flexreshape.runtime.tustin_lpv`) is kept
 for simulators that need matrices affine in alpha; on the designs of this project its error can be
-large (109 % controller error at alpha = -1 on the session-3 design, a loop that diverged on the
-twin), so ``controller.json`` records the exact form as the realisation to run.
+large (109 % controller error at alpha = -1 on a design of this project, a loop that diverged on
+the twin), so ``controller.json`` records the exact form as the realisation to run.
 """
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ def discretise_design(controller, G_yu, *, dt: float = 5e-4, f_max_hz: float = 2
     dt : float
         Sample time T, s (paper: 0.5 ms).
     f_max_hz : float
-        Band of the checks, Hz (issue 7: 200 Hz).
+        Band of the checks, Hz (default 200 Hz).
     alphas : array_like, optional
         Frozen alphas for the loop check (default: runtime's 5 points over [-1, 1]).
     delay_samples : int
@@ -150,7 +150,7 @@ def write_design_controller(path, discrete: DiscreteDesign, *, metadata: dict | 
 
     References
     ----------
-    :func:`flexreshape.runtime.write_controller_json`; issue 7 item 7.
+    :func:`flexreshape.runtime.write_controller_json`.
     """
     if not isinstance(discrete, DiscreteDesign):
         raise TypeError(f"discrete must be a DiscreteDesign, "

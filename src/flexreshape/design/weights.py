@@ -63,8 +63,8 @@ def reference_weight(rms_v: float, *, band_hz=(5.0, 200.0), order: int = 4,
     Parameters
     ----------
     rms_v : float
-        RMS of each identification input signal, V (issue 7: "scaled to the identification input
-        amplitude").
+        RMS of each identification input signal, V: the reference weight is scaled to the
+        identification input amplitude.
     band_hz : (float, float)
         -3 dB pass band, Hz (paper: 5-200 Hz).
     order : int
@@ -129,7 +129,7 @@ def bias_weight(bias_rad, *, w_u: float = 5e-3, effort_v: float = 0.01, corner_h
     see the static misalignment bias b of the autocollimator (paper Fig. 2b: about 6.55 urad, below
     0.1 Hz). A controller with a large static gain then turns b into a constant coil voltage
     K(0) b: with the inertial actuators' zero static gain that voltage does nothing but use the
-    0.1 V RMS budget (measured on the session-3 design: |K(0)| = 1.7e4 V/rad at alpha = 1, 0.11 V
+    0.1 V RMS budget (measured on a design without it: |K(0)| = 1.7e4 V/rad at alpha = 1, 0.11 V
     of DC on the twin, docs/design.md). Adding ``W_b`` to W_n puts the bias into the effort channel
     ``e_u = W_u K S (W_n + W_b) d_n``: at gamma = 1 its static part bounds
     ``|K(0) S(0)| |b| <= effort_v``.

@@ -2,7 +2,7 @@
 
 __all__ = ["PAPER"]
 
-# design.md §3, key "paper"
+# the "paper" key of summary.json: the paper's own figures, beside which the report puts ours
 PAPER = {
     "modes_hz": {
         "first_bending": 10.2,

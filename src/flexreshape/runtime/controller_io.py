@@ -166,7 +166,7 @@ def write_controller_json(
     metadata: dict | None = None,
     alpha_range: tuple[float, float] | None = None,
 ) -> Path:
-    """Write ``controller.json`` (design.md §6; issue 7 item 7).
+    """Write ``controller.json``, the controller file a real-time target loads (docs/runtime.md).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Closed-loop check of the discretisation: continuous loop against the sampled-data loop (issue 7.6).
+"""Closed-loop check of the discretisation: continuous loop against the sampled-data loop.
 
 The continuous design loop is ``y = G (r + K(alpha) y)`` (u = K y, positive feedback as in
 ``control.hinfsyn``; paper Fig. 10 with u = r + u_k).  The discrete loop closes the same plant with
@@ -106,7 +106,7 @@ def check_closed_loop(
         The discrete controller; an ``LPVController`` is evaluated through its ``at(alpha)``, so a
         ``TustinExactController`` is checked with its exact matrices.
     f_max_hz : float
-        Upper end of the band in Hz (default 200 Hz, issue 7 item 6), below Nyquist.
+        Upper end of the band in Hz (default 200 Hz), below Nyquist.
     alphas : array_like or None
         Frozen alpha values (default 5 points over [-1, 1], the paper's experiments).
     delay_samples : int

@@ -389,7 +389,7 @@ def check_tustin(
     discrete : AffineStateSpace, TustinLPV, or tuple (Kd0, Kd1) of discrete control.StateSpace
         The discrete controller (eq. 24 in affine form).
     f_max_hz : float
-        Upper end of the check band in Hz (issue 7: 200 Hz); must be below the Nyquist frequency.
+        Upper end of the check band in Hz (default 200 Hz); must be below the Nyquist frequency.
     alphas : array_like or None
         Frozen alpha values; default 9 points over [-1, 1].
     n_freq : int

@@ -1,4 +1,4 @@
-"""Natural frequencies of the bare Kirchhoff plate (design.md section 3 entry point)."""
+"""Natural frequencies of the bare Kirchhoff plate."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The digital twin of the ESA plate testbed (design.md section 5).
+"""The digital twin of the ESA plate testbed.
 
 ``EsaTestbed.default(seed=...)`` builds the twin; ``.open_loop(u)`` and
 ``.closed_loop(controller, r, alpha)`` run 2 kHz experiments whose recordings can be written

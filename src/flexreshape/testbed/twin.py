@@ -1,4 +1,4 @@
-"""EsaTestbed: the digital twin of the ESA plate testbed (design.md section 5)."""
+"""EsaTestbed: the digital twin of the ESA plate testbed."""
 
 from __future__ import annotations
 
