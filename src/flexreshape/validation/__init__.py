@@ -6,7 +6,9 @@ Application layer above ``testbed``, ``ident``, ``runtime`` and ``design``; noth
   the discrete LPV controller frozen at each alpha, the twin's loop (one sample of computational
   delay, voltage limits); ``coil_rms`` checks the applied sum r + u_k against the 0.1 V RMS limit.
 - ``closed_loop_frf``: H1 FRFs r{i} -> y with coherence (ident's Welch estimates);
-  ``predicted_closed_loop``: nominal and uncertain (epsilon-scaled samples) r -> y of a model.
+  ``predicted_closed_loop``: nominal and uncertain (epsilon-scaled samples) r -> y of a model;
+  ``frf_band_coverage``: the measured FRF within the predicted band, widened by its confidence
+  interval; ``frf_error_decomposition``: estimator and model errors against the twin's exact loop.
 - ``measured_control_spectrum`` / ``predicted_control_spectrum``: ASD and CRMS of the control signals.
 - ``sine_release_experiment``, ``decay_fit``, ``settling_ratio``: Fig. 19 and the settling-time ratio.
 - ``run_validation``: all of the above in one call (what a pipeline stage runs).
@@ -14,6 +16,14 @@ Application layer above ``testbed``, ``ident``, ``runtime`` and ``design``; noth
 - ``figures``: Figs. 16, 17a, 17b and 19 as PNG files.
 """
 
+from .band import (
+    BandCoverage,
+    FrfErrorDecomposition,
+    frf_band_coverage,
+    frf_error_decomposition,
+    gain_confidence_halfwidth,
+    true_closed_loops,
+)
 from .controller import frozen_controller
 from .experiments import (
     PAPER_ALPHAS,
@@ -43,5 +53,6 @@ __all__ = [
     "decay_fit", "disturbance_psd", "frozen_controller", "loop_responses", "measured_control_spectrum",
     "predicted_closed_loop", "predicted_control_spectrum", "reference_psd", "release_fits",
     "release_settling_ratio", "run_closed_loop", "run_validation", "ValidationRun", "scale_uncertainty", "settling_ratio",
-    "sine_release_experiment",
+    "sine_release_experiment", "BandCoverage", "FrfErrorDecomposition", "frf_band_coverage",
+    "frf_error_decomposition", "gain_confidence_halfwidth", "true_closed_loops",
 ]
