@@ -205,6 +205,15 @@ def test_run_validation_end_to_end_on_a_short_schedule(tmp_path, twin, controlle
     for a in ("-1.0", "0.0", "1.0"):
         m, p = s["control_rms_measured_predicted_v"][a]["measured"], s["control_rms_measured_predicted_v"][a]["predicted"]
         np.testing.assert_allclose(p, m, rtol=0.15)
+    # The model is the truth plant (plus a tiny additive block): the model part of the error is
+    # nil, the band metric then measures the confidence interval alone (level 0.95).
+    for a in ("-1.0", "0.0", "1.0"):
+        for ch in (0, 1):
+            d, c = s["frf_error_decomposition_gexp"][a][ch], s["frf_band_coverage_gexp"][a][ch]
+            assert d["n_points"] == c["n_points"] > 50
+            assert d["model_max_db"] < 1e-3
+            assert d["estimator_coverage"] > 0.85 and c["fraction_in_band"] >= d["estimator_coverage"]
+            assert tuple(c["f_range_hz"]) == (5.0, 80.0)
 
 
 def test_run_validation_reports_loops_that_diverge_on_the_twin(tmp_path, twin, controller):

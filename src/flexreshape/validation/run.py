@@ -18,6 +18,7 @@ from flexreshape.errors import NotStableError
 from flexreshape.ident.excitation import ExcitationSchedule
 from flexreshape.testbed import EsaTestbed
 
+from .band import frf_band_coverage, frf_error_decomposition, true_closed_loops
 from .experiments import PAPER_ALPHAS, closed_loop_experiments
 from .frf import closed_loop_frf, frf_agreement
 from .prediction import predicted_closed_loop
@@ -53,7 +54,10 @@ class ValidationRun:
     summary : dict
         JSON-ready: ``settling_ratio`` and ``decay_rate_1_s``, ``settling_time_s`` keyed by
         ``str(alpha)`` ("1.0", as the pipeline's ``paper`` entry), ``control_rms_v`` and the coil
-        checks of ``control_rms_summary``, FRF agreement, control RMS measured vs predicted.
+        checks of ``control_rms_summary``, FRF agreement (``frf_agreement_gexp``: band +- 0.5 dB
+        over ``f_range_hz``), the band metric (``frf_band_coverage_gexp``: confidence interval
+        meets the band, over ``band_range_hz``), its error split against the twin's exact loop
+        (``frf_error_decomposition_gexp``), control RMS measured vs predicted.
     figures : tuple of Path
     """
 
@@ -76,7 +80,8 @@ def _finite(experiments) -> bool:
 
 def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule, G_exp, *, G_sys=None,
                    alphas: Sequence[float] = PAPER_ALPHAS, release_alphas: Sequence[float] = (-0.5, 1.0),
-                   epsilon: float = 0.1, n_samples: int = 30, f_range_hz=(5.0, 200.0), seed: int = 0,
+                   epsilon: float = 0.1, n_samples: int = 30, f_range_hz=(5.0, 200.0),
+                   band_range_hz=(5.0, 80.0), confidence: float = 0.95, seed: int = 0,
                    out_dir=None, release_kwargs: dict | None = None) -> ValidationRun:
     """Run the closed-loop validation of paper §4.2 on the twin.
 
@@ -100,6 +105,10 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
         Uncertain samples per band.
     f_range_hz : (float, float)
         Band of the FRF predictions and figures (Hz).
+    band_range_hz : (float, float)
+        Frequencies of the band metric (``frf_band_coverage``), Hz; the requirement's 5-80 Hz.
+    confidence : float
+        Level of the measured FRF's confidence interval in the band metric.
     seed : int
         Seeds the disturbances and the uncertain samples.
     out_dir : str or Path, optional
@@ -194,6 +203,23 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
         str(float(a)): [agreement(frfs[a], preds[a], c) for c in (0, 1)] for a in exps}
     if p_sys is not None:
         summary["frf_agreement_gsys_alpha_-1"] = agreement(frfs[-1.0], p_sys, 0)
+
+    def band(measured, predicted, channel, T_true=None):
+        kw = {"channel": channel, "f_range_hz": band_range_hz, "coherence_min": 0.9, "confidence": confidence}
+        try:
+            if T_true is None:
+                return frf_band_coverage(measured, predicted, **kw).__dict__
+            return frf_error_decomposition(measured, predicted, T_true, **kw).__dict__
+        except ValueError:
+            return None
+
+    truth = true_closed_loops(testbed, controller, list(exps), f)
+    summary["frf_band_coverage_gexp"] = {
+        str(float(a)): [band(frfs[a], preds[a], c) for c in (0, 1)] for a in exps}
+    summary["frf_error_decomposition_gexp"] = {
+        str(float(a)): [band(frfs[a], preds[a], c, truth[a]) for c in (0, 1)] for a in exps}
+    if p_sys is not None:
+        summary["frf_band_coverage_gsys_alpha_-1"] = band(frfs[-1.0], p_sys, 0)
     summary["control_rms_measured_predicted_v"] = {
         str(float(a)): {"measured": m.crms[-1].tolist(), "predicted": p.crms[-1].tolist()} for a, (m, p) in spectra.items()}
     figures = ()
