@@ -1,5 +1,6 @@
 """Analysis: H-infinity norm, structured singular value bounds, robust stability, worst-case gain."""
 
+from flexreshape.analysis.freqresp import freqresp
 from flexreshape.analysis.hinf import HinfPeaks, hinf_norm, hinf_peaks
 from flexreshape.analysis.mu import MuBounds, mu_bounds
 from flexreshape.analysis.robust import RobustStability, robust_stability
@@ -12,6 +13,7 @@ __all__ = [
     "MuBounds",
     "RobustStability",
     "WorstCaseGain",
+    "freqresp",
     "hinf_norm",
     "hinf_peaks",
     "margin_sensitivity",

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from flexreshape.analysis import freqresp
 from flexreshape.errors import ArgumentError, DimensionError
 from flexreshape.runtime.lpv import AffineStateSpace
 from flexreshape.runtime.tustin import TustinLPV, _controller_poles, _frequency_grid
@@ -63,7 +64,7 @@ class ClosedLoopCheck:
 
 
 def _response(sys: control.StateSpace, omega: np.ndarray) -> np.ndarray:
-    return np.moveaxis(control.frequency_response(sys, omega, squeeze=False).complex, -1, 0)
+    return freqresp(sys, omega)
 
 
 def _delay(p: int, d: int, T: float) -> control.StateSpace:

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from flexreshape.analysis import freqresp
 from flexreshape.errors import ArgumentError
 
 from .frf import ClosedLoopFRF
@@ -349,8 +350,6 @@ def true_closed_loops(testbed, controller, alphas, f_hz, *, delay_samples: int =
     ----------
     Paper §4.2; the loop of ``EsaTestbed.closed_loop``.
     """
-    import control
-
     from flexreshape.testbed import EsaTestbed
 
     from .controller import frozen_controller
@@ -367,6 +366,6 @@ def true_closed_loops(testbed, controller, alphas, f_hz, *, delay_samples: int =
     out = {}
     for a in alphas:
         K = frozen_controller(controller, float(a), dt=1.0 / testbed.fs)
-        Kf = np.moveaxis(control.frequency_response(K, w, squeeze=False).complex, -1, 0)[:, :, 0]
+        Kf = freqresp(K, w)[:, :, 0]
         out[float(a)] = loop_responses(G, Kf, zd)[0]
     return out

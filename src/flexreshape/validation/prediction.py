@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from flexreshape.analysis import freqresp
 from flexreshape.errors import ArgumentError, DimensionError
 from flexreshape.uncertain import UncertainSystem
 
@@ -123,8 +124,7 @@ def _plant_response(G: control.StateSpace, f_hz: np.ndarray, T: float, mode: str
             raise ArgumentError(f"plant sample time {G.dt} s differs from the controller's {T} s")
     elif mode == "zoh":
         G = control.c2d(G, T, "zoh")
-    resp = control.frequency_response(G, 2 * np.pi * f_hz, squeeze=False).complex  # (1, 2, n_f)
-    return np.moveaxis(resp, -1, 0)[:, 0, :]
+    return freqresp(G, 2 * np.pi * f_hz)[:, 0, :]
 
 
 def _physical_loop_radius(G: control.StateSpace, K: control.StateSpace, d: int) -> float:
@@ -229,7 +229,7 @@ def predicted_closed_loop(plant, controller, alpha: float, f_hz, *, epsilon: flo
     else:
         raise TypeError(f"plant must be an UncertainSystem or a control.StateSpace, got {type(plant).__name__}")
     w = 2 * np.pi * f
-    Kf = np.moveaxis(control.frequency_response(K, w, squeeze=False).complex, -1, 0)[:, :, 0]
+    Kf = freqresp(K, w)[:, :, 0]
     zd = np.exp(-1j * w * T * int(delay_samples))
     T_ry, S, T_ur, T_ud = loop_responses(_plant_response(nominal, f, T, plant_response), Kf, zd)
     band = [loop_responses(_plant_response(Gs, f, T, plant_response), Kf, zd)[0] for Gs in samples]
