@@ -105,11 +105,10 @@ def test_design_reads_every_identified_model_and_a_changed_one_is_refused(identi
     run_one(out, Stage("probe", probe, ("identify",), None, "design inputs"), pipeline.default_config(),
             log=lambda m: None)
     rec, _ = read_record(out, "probe")
-    from flexreshape.structure import ESA_PLATE_STRUCTURE
-
-    # the identified models, and the structure file the reference model's targets come from
+    # the identified models, and the packaged structure file the reference model's targets come
+    # from (named by its place in the package, so another checkout checks its own copy)
     assert set(rec["inputs"]) == {"models/G_exp.npz", "models/G_yu.npz", "models/W_n.npz",
-                                  "models/sensor_bias.json", str(ESA_PLATE_STRUCTURE)}
+                                  "models/sensor_bias.json", "package:structures/esa_plate.toml"}
     for name in ("sensor_bias.json", "G_yu.npz"):
         d = shutil.copytree(out, tmp_path / name)
         p = d / "models" / name

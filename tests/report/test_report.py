@@ -188,11 +188,12 @@ def test_report_has_the_verdict_table_with_marks(tmp_path):
     text = _full_run(tmp_path, gamma=1.03)
     table = re.search(r'<table class="verdict">(.*?)</table>', text, flags=re.S).group(1)
     rows = re.findall(r"<tr><td[^>]*>(.*?)</tr>", table, flags=re.S)
-    assert len(rows) == 8
-    assert sum("&#10003; met" in r for r in rows) == 6  # gamma > 1; the coil voltage is not in this summary
+    assert len(rows) == 9
+    # gamma > 1; the FRF band and the coil voltage are not in this summary
+    assert sum("&#10003; met" in r for r in rows) == 6
     assert "&#10007; NOT MET" in rows[0] and "0.989" in rows[0]
-    assert "not computed" in rows[4]
-    assert "Verdict: 6 of 8 criteria against the paper met" in text
+    assert "not computed" in rows[3] and "not computed" in rows[5]
+    assert "Verdict: 6 of 9 criteria against the paper met" in text
 
 
 def test_quick_banner_is_shown_for_a_quick_run_only(tmp_path):
@@ -201,7 +202,7 @@ def test_quick_banner_is_shown_for_a_quick_run_only(tmp_path):
     quick = _full_run(tmp_path, settings={"design": {"quick": True}, "validate": {"quick": True}})
     assert 'id="quick"' in quick and "not comparable with the paper" in quick
     table = re.search(r'<table class="verdict">(.*?)</table>', quick, flags=re.S).group(1)
-    assert table.count("(quick)") == 8
+    assert table.count("(quick)") == 9
     assert "(quick)" in re.search(r"<title>(.*?)</title>", quick).group(1)
     assert 'id="quick"' in _full_run(tmp_path, mode="quick")
 

@@ -22,6 +22,8 @@ PAPER_RUN = {
     "fit_nrmse": [98.0, 98.0],
     "gexp_order": 14,
     "controller_order": 6,
+    "frf_band_coverage_gexp": {"-1.0": [{"channel": 0, "fraction_in_band": 0.97},
+                                        {"channel": 1, "fraction_in_band": 0.96}]},
 }
 
 
@@ -32,17 +34,20 @@ def _one(summary, key):
 
 def test_the_papers_own_numbers_meet_every_criterion():
     vs = verdicts(PAPER_RUN)
-    assert [v.key for v in vs] == ["gamma", "mu_peak_upper", "settling_ratio", "control_rms_v", "coil_max_rms_v",
-                                   "fit_nrmse", "gexp_order", "controller_order"]
+    assert [v.key for v in vs] == ["gamma", "mu_peak_upper", "settling_ratio", "frf_band_coverage_gexp",
+                                   "control_rms_v", "coil_max_rms_v", "fit_nrmse", "gexp_order",
+                                   "controller_order"]
     assert all(v.met is True for v in vs), [(v.quantity, v.shown) for v in vs if not v.met]
     assert not any(v.quick for v in vs)
-    assert verdict_line(vs).startswith("Verdict: 8 of 8 criteria against the paper met")
+    assert verdict_line(vs).startswith("Verdict: 9 of 9 criteria against the paper met")
 
 
 @pytest.mark.parametrize("key, value", [
     ("gamma", 1.0),
     ("mu_peak_upper", 1.0),
     ("settling_ratio", {"1.0": 99.9, "-0.5": 500.0}),
+    ("frf_band_coverage_gexp", {"1.0": [{"channel": 0, "fraction_in_band": 0.99},
+                                        {"channel": 1, "fraction_in_band": 0.9499}]}),
     ("control_rms_v", {"alpha=+0.50/e1": [0.01, 0.1]}),
     ("coil_max_rms_v", {"alpha=+0.50/e1": [0.1000001, 0.01]}),
     ("fit_nrmse", [98.0 - NRMSE_TOLERANCE - 0.1, 98.0 - NRMSE_TOLERANCE - 0.1]),
@@ -67,7 +72,7 @@ def test_settling_ratio_is_read_at_alpha_one_whatever_the_key_spelling():
 def test_an_absent_or_non_numeric_value_is_not_computed_not_failed():
     vs = verdicts({})
     assert all(v.met is None and v.value is None and v.shown == "not computed" for v in vs)
-    assert "0 of 8" in verdict_line(vs) and "not computed" in verdict_line(vs)
+    assert "0 of 9" in verdict_line(vs) and "not computed" in verdict_line(vs)
     bad = _one({"gamma": "<b>x</b>", "fit_nrmse": [98.0, float("nan")]}, "gamma")
     assert bad.met is None and "not a number" in bad.shown
     assert _one({"fit_nrmse": [98.0, float("nan")]}, "fit_nrmse").met is None
@@ -115,7 +120,7 @@ def test_format_verdicts_is_one_row_per_verdict_and_ends_with_the_verdict_line()
     assert [r.startswith(v.quantity) for r, v in zip(rows, vs, strict=True)] == [True] * len(vs)
     assert rows[0].rstrip().endswith("NOT MET") and all(r.rstrip().endswith("met") for r in rows[1:])
     assert lines[-1] == verdict_line(vs)
-    assert "7 of 8" in lines[-1] and "gamma" in lines[-1]
+    assert "8 of 9" in lines[-1] and "gamma" in lines[-1]
 
 
 def test_verdicts_refuses_what_is_not_a_summary():

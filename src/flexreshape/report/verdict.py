@@ -166,6 +166,26 @@ def _settling(summary, quick):
                     quick=quick)
 
 
+FRF_BAND_MIN = 0.95  # the fraction of coherent points whose measured FRF lies in the predicted band
+
+
+def _frf_band(summary, quick):
+    raw = summary.get("frf_band_coverage_gexp")
+    worst, where = None, ""
+    if isinstance(raw, dict):
+        for alpha, rows in raw.items():
+            for row in rows if isinstance(rows, list) else ():
+                v = _number(row.get("fraction_in_band")) if isinstance(row, dict) else None
+                if v is not None and (worst is None or v < worst):
+                    worst, where = v, f" (alpha {alpha}, r{{{int(row.get('channel', 0)) + 1}}})"
+    return _verdict("closed-loop FRFs in the predicted band, 5-80 Hz", raw, worst,
+                    f"{worst:.0%} of points{where}" if worst is not None else "", "excellent agreement",
+                    f">= {FRF_BAND_MIN:.0%}", lambda v: v >= FRF_BAND_MIN,
+                    note="smallest fraction over alphas and channels of the coherent points whose 95 % "
+                         "interval meets the band of G_exp's epsilon-set (docs/validation.md)"
+                    if worst is not None else "", figure="16", key="frf_band_coverage_gexp", quick=quick)
+
+
 def _rms(summary, quick, key, quantity):
     raw = summary.get(key)
     values = _numbers(raw)
@@ -215,14 +235,15 @@ def verdicts(summary: dict) -> list[Verdict]:
     Returns
     -------
     list of Verdict
-        In this order: gamma, mu peak upper bound, settling ratio at alpha = 1, control RMS, coil
-        voltage RMS, fit NRMSE, G_exp order, controller order. Every one carries ``quick=True``
+        In this order: gamma, mu peak upper bound, settling ratio at alpha = 1, closed-loop FRFs in
+        the predicted band (Fig. 16), control RMS, coil voltage RMS, fit NRMSE, G_exp order,
+        controller order. Every one carries ``quick=True``
         when the run used short records (``is_quick``).
 
     References
     ----------
     Paper §2.2 (NRMSE ~98 %, order 14), §3.3 (gamma < 1; 0.989), Fig. 12 (order 6), §3.4 and
-    Fig. 14a (mu < 0.56), §3.1 item 4 and Fig. 17b (0.1 V RMS), §4.2 and Fig. 19 (~100x).
+    Fig. 14a (mu < 0.56), Fig. 16 (agreement of measured and predicted FRFs), §3.1 item 4 and Fig. 17b (0.1 V RMS), §4.2 and Fig. 19 (~100x).
     """
     if not isinstance(summary, dict):
         raise TypeError(f"verdicts: summary must be the dict of summary.json, got {type(summary).__name__}")
@@ -231,6 +252,7 @@ def verdicts(summary: dict) -> list[Verdict]:
         _gamma(summary, quick),
         _mu(summary, quick),
         _settling(summary, quick),
+        _frf_band(summary, quick),
         _rms(summary, quick, "control_rms_v", "control RMS, largest"),
         _rms(summary, quick, "coil_max_rms_v", "coil voltage RMS, largest 1 s"),
         _nrmse(summary, quick),
