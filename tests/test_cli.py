@@ -301,3 +301,101 @@ def test_identify_help_documents_the_recording_format(capsys):
     for needle in ("u1, u2, ..., un", "fs, Fs, FS or fs_hz", "'time [s]'", "semicolon", "decimal point",
                    "twin's chunked recording"):
         assert needle in out, needle
+
+
+def _figure_stage(ctx):
+    """A stage that draws one small figure in the run's formats (as the real stages do)."""
+    from matplotlib.figure import Figure
+
+    from flexreshape.figure_files import as_strings, figure_style, save_figure
+
+    with figure_style():
+        fig = Figure(figsize=(4, 3))
+        ax = fig.subplots()
+        ax.plot([0.0, 1.0], [0.0, float(ctx.config["seed"]) + 1.0], label="line")
+        ax.set_xlabel("time (s)")
+        ax.legend()
+        files = save_figure(fig, ctx.path("figures", "fig3_tiny.png"), stages.figure_formats_of(ctx))
+    return {"summary": {"tiny": 1.0}, "artifacts": as_strings(files)}
+
+
+@pytest.fixture()
+def figure_cycle(monkeypatch):
+    monkeypatch.setattr(stages, "default_stages", lambda: [Stage("gen", _figure_stage, (), None, "one figure")])
+
+
+def _report_figure_links(out):
+    import re
+
+    text = (out / "report.html").read_text()
+    srcs = re.findall(r'<img src="(figures/[^"]+)"', text)
+    hrefs = re.findall(r'<a href="(figures/[^"]+)"', text)
+    return text, srcs, hrefs
+
+
+@pytest.mark.parametrize("fmt, written, shown", [
+    ("svg", {"svg"}, "svg"),
+    ("png,pdf", {"png", "pdf"}, "png"),
+    ("pdf", {"pdf", "png"}, "png"),  # PDF only: a PNG for the report beside it
+    ("SVG, pdf", {"svg", "pdf"}, "svg"),
+])
+def test_format_writes_each_figure_in_the_formats_and_the_report_names_real_files(
+        tmp_path, figure_cycle, fmt, written, shown):
+    from test_figure_files import CHECK
+
+    out = tmp_path / "run"
+    assert main(["reproduce", "--quiet", "--format", fmt, "--out", str(out)]) == 0
+    files = {p.suffix[1:]: p for p in (out / "figures").iterdir()}
+    assert set(files) == written
+    for kind, p in files.items():
+        CHECK[kind](p)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outputs"]["gen"] == sorted(f"figures/fig3_tiny.{k}" for k in written)
+    assert summary["settings"]["gen"]["figure_formats"] == [k.strip().lower() for k in fmt.split(",")]
+    text, srcs, hrefs = _report_figure_links(out)
+    assert srcs == [f"figures/fig3_tiny.{shown}"]
+    # every figure file is linked from the report, and every link names a file that exists
+    assert {h for h in hrefs} == {f"figures/fig3_tiny.{k}" for k in written}
+    assert all((out / h).is_file() for h in hrefs + srcs)
+    assert ("wrote a PNG of each beside it" in text) == (fmt == "pdf")
+
+
+def test_another_format_reruns_the_figure_stage_and_removes_the_old_files(tmp_path, figure_cycle, capsys):
+    out = tmp_path / "run"
+    assert main(["reproduce", "--format", "png,pdf", "--out", str(out)]) == 0
+    assert main(["reproduce", "--format", "png,pdf", "--out", str(out)]) == 0
+    assert "inputs and outputs verified, reused" in capsys.readouterr().out
+    assert main(["reproduce", "--format", "svg", "--out", str(out)]) == 0
+    log = capsys.readouterr().out
+    assert "figure_formats" in log and "runs:" in log
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["fig3_tiny.svg"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stages"]["gen"] == "done" and summary["outputs"]["gen"] == ["figures/fig3_tiny.svg"]
+    # no option: the default, PNG, which is again another setting
+    assert main(["reproduce", "--out", str(out)]) == 0
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["fig3_tiny.png"]
+
+
+@pytest.mark.parametrize("bad", ["jpg", "", "png,", "png;pdf"])
+@pytest.mark.parametrize("command", ["reproduce", "design", "analyze", "simulate"])
+def test_a_bad_format_is_one_error_naming_the_option_and_the_accepted_values(tmp_path, capsys, command, bad):
+    out = tmp_path / "run"
+    assert main([command, "--format", bad, "--out", str(out)]) == 1
+    _one_error_line(capsys, "--format", "accepted: png, svg, pdf")
+    assert not out.exists()  # refused before the run directory is touched
+
+
+def test_identify_refuses_a_bad_format_before_it_touches_the_run_directory(tmp_path, capsys):
+    paths = _no_rate_recordings(tmp_path, n=1)
+    out = tmp_path / "run"
+    assert main(["identify", *paths, "--fs-hz", "2000", "--format", "gif", "--out", str(out)]) == 1
+    _one_error_line(capsys, "--format 'gif'", "accepted: png, svg, pdf")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["reproduce", "identify", "design", "analyze", "simulate"])
+def test_every_figure_writing_command_documents_format_and_its_rerun(capsys, command):
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--format FMT" in out and "png (default), svg or pdf" in out and "reruns them" in out

@@ -224,10 +224,23 @@ def _structure_setting(path) -> str:
     return str(p.resolve())
 
 
+def _formats_setting(value) -> list:
+    """The figure formats of ``--format``, checked before the run directory is touched."""
+    from .errors import ArgumentError
+    from .figure_files import figure_formats
+
+    try:
+        return list(figure_formats(value, name="--format"))
+    except ArgumentError as exc:
+        raise CliError(str(exc)) from None
+
+
 def _config(args) -> dict:
     from .pipeline import default_config
 
     cfg = default_config(quick=getattr(args, "quick", False), seed=getattr(args, "seed", 0))
+    if getattr(args, "format", None) is not None:
+        cfg["figure_formats"] = _formats_setting(args.format)
     if getattr(args, "recipe", None) is not None:
         cfg["design_recipe"] = _recipe_setting(args.recipe)
     if getattr(args, "structure", None) is not None:
@@ -371,6 +384,15 @@ def _structure(p):
                    "enters the record of every stage that reads it: a changed file reruns them")
 
 
+def _format(p):
+    p.add_argument("--format", default=None, metavar="FMT",
+                   help="file format of the figures in DIR/figures: png (default), svg or pdf, or a "
+                   "comma list such as png,pdf (one file per format). A run asked for pdf only also "
+                   "gets a png of each figure, which report.html shows, with the pdf linked beside "
+                   "it. The formats are a setting of the stages that write figures: another --format "
+                   "on an existing run directory reruns them (and the stages after them)")
+
+
 def _debug(p):
     p.add_argument("--debug", action="store_true",
                    help="print the traceback of an error or of a failed stage")
@@ -424,9 +446,11 @@ def main(argv=None) -> int:
     rep = sub.add_parser(
         "reproduce", help="run the whole design cycle of the paper on the digital twin",
         description="Run identification, design, analysis and closed-loop validation on the twin "
-        "and write DIR/summary.json, DIR/report.html and DIR/figures/*.png. " + _RUN_DIR_HELP)
+        "and write DIR/summary.json, DIR/report.html and the figures DIR/figures/*.png (--format: "
+        "svg, pdf). " + _RUN_DIR_HELP)
     _recipe(rep)
     _structure(rep)
+    _format(rep)
     _common(rep)
     rep.set_defaults(func=_reproduce)
 
@@ -458,6 +482,7 @@ def main(argv=None) -> int:
     idf.add_argument("--fs-hz", type=float, default=None, help="sampling rate if the files lack it")
     idf.add_argument("--order", type=int, default=None,
                      help="order of G_yu (default 14, the paper's order)")
+    _format(idf)
     _common(idf, quick=False)
     idf.set_defaults(func=_identify)
 
@@ -471,6 +496,7 @@ def main(argv=None) -> int:
                      help="RMS of the identification/reference signals in V (default 0.05)")
     _recipe(des)
     _structure(des)
+    _format(des)
     _common(des)
     des.set_defaults(func=_stage_command("design"))
 
@@ -480,6 +506,7 @@ def main(argv=None) -> int:
         "certificates and the destabilising perturbation (§4.1), at 21 alpha values (3 with "
         "--quick).")
     _structure(ana)
+    _format(ana)
     _common(ana)
     ana.set_defaults(func=_stage_command("analyze"))
 
@@ -490,6 +517,7 @@ def main(argv=None) -> int:
         "control spectra against the predictions, and the 10.2 Hz sine-release test (Figs. 16, "
         "17, 19).")
     _structure(sim)
+    _format(sim)
     _common(sim)
     sim.set_defaults(func=_stage_command("validate"))
 

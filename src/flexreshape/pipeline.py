@@ -916,11 +916,15 @@ def _write_outputs(ctx: Context, stages) -> dict:
     return summary
 
 
-def default_config(*, quick=False, seed=0) -> dict:
-    """The configuration of the stages: record lengths, seed, G_exp order, input amplitude (V)."""
+def default_config(*, quick=False, seed=0, figure_formats=("png",)) -> dict:
+    """The configuration of the stages: record lengths, seed, G_exp order, input amplitude (V),
+    the formats of the figures (``figure_files.figure_formats``; a list, as it is stored)."""
+    from .figure_files import figure_formats as _formats
+
     # The paper's order 14 in both modes: with the local polynomial FRF estimate it keeps the
     # 45 Hz torsion mode and fits 99.3 / 98.4 % (docs/ident.md).
-    return {"quick": bool(quick), "seed": int(seed), "gexp_order": 14, "ident_rms_v": 0.05}
+    return {"quick": bool(quick), "seed": int(seed), "gexp_order": 14, "ident_rms_v": 0.05,
+            "figure_formats": list(_formats(figure_formats))}
 
 
 def _known_stages(known, extra=()) -> list:

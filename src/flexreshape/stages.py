@@ -54,7 +54,18 @@ def twin_of(ctx: Context):
     return ctx.cache[key]
 
 
+def figure_formats_of(ctx: Context) -> tuple[str, ...]:
+    """The formats the running stage writes its figures in: those of the setting ``figure_formats``
+    (``--format``; default PNG), and a PNG for report.html when they are PDF only
+    (:func:`~flexreshape.figure_files.run_formats`). Read through ``ctx.config``, so the setting is
+    part of the record of every stage that writes figures: another format reruns them."""
+    from .figure_files import run_formats
+
+    return run_formats(ctx.config.get("figure_formats"))
+
+
 def _twin(ctx: Context) -> dict:
+    from .figure_files import as_strings
     from .structure import mode_shape_figure, model_frequencies
 
     ctx.log("    plate FEM with mirror and proof masses, modal reduction, truth plant at 2 kHz")
@@ -62,7 +73,8 @@ def _twin(ctx: Context) -> dict:
     modes = model_frequencies(tb.nominal, n_modes=6)
     truth = model_frequencies(tb.truth, n_modes=6)
     ctx.log("    mode shapes (Fig. 9)")
-    fig = mode_shape_figure(ctx.path("figures", "fig09_mode_shapes.png"), tb.nominal, n_modes=6)
+    fig = mode_shape_figure(ctx.path("figures", "fig09_mode_shapes.png"), tb.nominal, n_modes=6,
+                            formats=figure_formats_of(ctx))
     return {
         "summary": {
             "modes_hz": modes,
@@ -74,7 +86,7 @@ def _twin(ctx: Context) -> dict:
                 "fs_hz": tb.fs,
             },
         },
-        "artifacts": [str(fig)],
+        "artifacts": as_strings(fig),
     }
 
 
@@ -163,6 +175,7 @@ def identify_recordings(ctx: Context, recs) -> dict:
         multiplicative_weights,
         sensor_bias,
     )
+    from .figure_files import as_strings
     from .ident.figures import write_figures
     from .uncertain import save_uncertain
 
@@ -198,7 +211,8 @@ def identify_recordings(ctx: Context, recs) -> dict:
                                                       for row in bias]}, indent=1))
     ctx.progress(3, 4, steps)
     ctx.log("    figures (Figs. 2-4)")
-    figs = write_figures(idn, recs, model, ctx.write_dir / "figures", rng=ctx.config["seed"])
+    figs = write_figures(idn, recs, model, ctx.write_dir / "figures", rng=ctx.config["seed"],
+                         formats=figure_formats_of(ctx))
     ctx.progress(4, 4, steps)
     short = [r.source or f"recordings[{i}]" for i, r in enumerate(recs) if r.meta.get("quick") is True]
     if short:
@@ -222,7 +236,7 @@ def identify_recordings(ctx: Context, recs) -> dict:
                 "imag_percent": spread.imag_percent.tolist(),
             },
         },
-        "artifacts": [str(p) for p in figs.values()],
+        "artifacts": as_strings(figs.values()),
     }
 
 
@@ -237,6 +251,7 @@ def greybox_stage(ctx: Context) -> dict:
     The twin's true parameters are passed as plain values only to report each parameter's error
     before and after; the calibration itself sees G_exp alone.
     """
+    from .figure_files import as_strings
     from .structure import calibrate_greybox
     from .uncertain import load_uncertain
 
@@ -244,7 +259,7 @@ def greybox_stage(ctx: Context) -> dict:
     G_exp = load_uncertain(ctx.input("models", "G_exp.npz"))
     quick = ctx.config["quick"]
     res = calibrate_greybox(G_exp, truth=tb.truth, basis_params=tb.nominal, epsilon=0.05,
-                            out_dir=ctx.write_dir / "figures",
+                            out_dir=ctx.write_dir / "figures", figure_formats=figure_formats_of(ctx),
                             seed=ctx.config["seed"], max_rounds=1 if quick else 2,
                             n_samples=2 if quick else 4, progress=_relay(ctx))
     values = {k: float(v) for k, v in res.after.items()}
@@ -253,7 +268,7 @@ def greybox_stage(ctx: Context) -> dict:
                if k in ("greybox_parameters", "greybox_parameter_error_percent", "toward_truth",
                         "worst_case_weighted_error", "rounds", "shift_rad_s")}
     summary["greybox"] = res.summary
-    return {"summary": summary, "artifacts": [str(p) for p in res.figures.values()]}
+    return {"summary": summary, "artifacts": as_strings(res.figures.values())}
 
 
 def _calibrated_gsys_values(ctx: Context):
@@ -364,7 +379,8 @@ def design_stage(ctx: Context) -> dict:
         ctx.log(f"    {exc}\n    retrying with a direct start from K = 0 on the full alpha grid")
         des = design_controller(G_exp, ref, weights, seed=ctx.config["seed"], progress=say,
                                 **{**opts, "continuation": (), "initial": None})
-    res = write_design_artifacts(ctx.write_dir, G_yu, ref, weights, des, G_exp=G_exp)
+    res = write_design_artifacts(ctx.write_dir, G_yu, ref, weights, des, G_exp=G_exp,
+                                 figure_formats=figure_formats_of(ctx))
     res["summary"]["design_continuation_failure"] = fallback
     res["summary"]["nominally_unstable_alphas"] = _unstable_alphas(G_exp, ref, weights, des.controller,
                                                                    np.linspace(-1.0, 1.0, 41))
@@ -412,7 +428,7 @@ def analyze_stage(ctx: Context) -> dict:
                          wc_alphas=np.array([1.0]) if quick else np.array([-1.0, 1.0]),
                          epsilons=(1.0,) if quick else (0.5, 1.0),
                          certify=not quick, seed=ctx.config["seed"], out_dir=ctx.write_dir / "figures",
-                         progress=_relay(ctx))
+                         figure_formats=figure_formats_of(ctx), progress=_relay(ctx))
     sm = dict(res.summary)
     summary = {k: sm[k] for k in ("mu_peak_upper", "mu_peak_lower", "stability_margin") if k in sm}
     # True only when every alpha's upper bound is proven between the grid points too (the interval
@@ -428,8 +444,10 @@ def analyze_stage(ctx: Context) -> dict:
         # no stability margin at all where the nominal loop is unstable
         summary["mu_peak_upper"], summary["mu_peak_lower"] = float("inf"), float("inf")
         summary["stability_margin"] = [0.0, 0.0]
+    from .figure_files import as_strings
+
     figs = res.figures.values() if isinstance(res.figures, dict) else res.figures
-    return {"summary": summary, "artifacts": [str(p) for p in figs]}
+    return {"summary": summary, "artifacts": as_strings(figs)}
 
 
 def validate_stage(ctx: Context) -> dict:
@@ -467,7 +485,7 @@ def validate_stage(ctx: Context) -> dict:
             "a noise record and the sine release; then the predicted FRFs and spectra")
     res = run_validation(_counted(tb, ctx, len(PAPER_ALPHAS) + 4, "twin experiments"), Kd, sched, G_exp, G_sys=G_sys,
                          n_samples=10 if ctx.config["quick"] else 30, seed=ctx.config["seed"],
-                         out_dir=ctx.write_dir / "figures")
+                         out_dir=ctx.write_dir / "figures", figure_formats=figure_formats_of(ctx))
     return {"summary": dict(res.summary), "artifacts": [str(p) for p in res.figures]}
 
 

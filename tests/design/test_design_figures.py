@@ -20,9 +20,9 @@ def _is_png_with_content(path):
 
 
 def test_figures_are_written_as_png(tmp_path, small):
-    p11 = figure11_reference(tmp_path / "fig11.png", small["H"], small["G"])
-    p12 = figure12_controller(tmp_path / "fig12.png", _K())
-    p13 = figure13_sensitivity(tmp_path / "fig13.png", small["G"], small["H"], small["W"], _K())
+    (p11,) = figure11_reference(tmp_path / "fig11.png", small["H"], small["G"])
+    (p12,) = figure12_controller(tmp_path / "fig12.png", _K())
+    (p13,) = figure13_sensitivity(tmp_path / "fig13.png", small["G"], small["H"], small["W"], _K())
     for p in (p11, p12, p13):
         assert _is_png_with_content(p)
 
@@ -47,8 +47,8 @@ def test_the_limit_of_performance_figure_is_written_and_the_sweep_bounds_the_ach
     stable = np.isfinite(sw.achieved)
     assert stable.any()
     assert np.all(sw.achieved[stable] >= sw.limit[stable] * (1 - 1e-9))
-    p = figure13_performance_limit(tmp_path / "fig13_limit.png", small["G"], small["H"], small["W"], K, sw,
-                                    gamma=float(np.max(sw.achieved[stable])))
+    (p,) = figure13_performance_limit(tmp_path / "fig13_limit.png", small["G"], small["H"], small["W"], K, sw,
+                                       gamma=float(np.max(sw.achieved[stable])))
     assert _is_png_with_content(p)
     with pytest.raises(TypeError, match="sweep"):
         figure13_performance_limit(tmp_path / "x.png", small["G"], small["H"], small["W"], K,

@@ -163,9 +163,9 @@ def test_figure_writers_write_png_files(synthetic, tmp_path):
     from flexreshape.structure.sensitivity import parametric_sensitivity
 
     G_exp, res = synthetic
-    p8 = write_fig8(res, G_exp, tmp_path / "fig8.png", n_band=5, f_hz=np.logspace(0, 2, 60))
+    (p8,) = write_fig8(res, G_exp, tmp_path / "fig8.png", n_band=5, f_hz=np.logspace(0, 2, 60))
     b = parametric_sensitivity("c2", 25.0, 2 * np.pi * np.array([20.0, 36.0, 50.0]), n_samples=2)
-    p7 = write_fig7b([b], tmp_path / "fig7b.png")
+    (p7,) = write_fig7b([b], tmp_path / "fig7b.png")
     for p in (p8, p7):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(TypeError, match="result"):

@@ -16,6 +16,6 @@ def test_write_figures_writes_the_four_pngs(tmp_path, identification, recordings
     model = experimental_model(plant.modal, aw, multiplicative_weights(2))
     paths = write_figures(identification, recordings, model, tmp_path, n_samples=3)
     assert set(paths) == {"fig2a", "fig2b", "fig3", "fig4b"}
-    assert all(_is_png(p) and p.stat().st_size > 10_000 for p in paths.values())
-    p = plot_uncertainty_effects(model, tmp_path / "one.png", channel=0, n_samples=2, rng=np.random.default_rng(0))
+    assert all(len(ps) == 1 and _is_png(ps[0]) and ps[0].stat().st_size > 10_000 for ps in paths.values())
+    (p,) = plot_uncertainty_effects(model, tmp_path / "one.png", channel=0, n_samples=2, rng=np.random.default_rng(0))
     assert _is_png(p)

@@ -89,7 +89,7 @@ def test_report_escapes_file_names_numbers_and_reasons(tmp_path):
     srcs = [dict(attrs)["src"] for t, attrs in tags if t == "img"]
     assert sorted(srcs) == sorted(["figures/" + quote(evil), "figures/" + quote(other)])
     assert "&lt;b&gt;bold" in text
-    assert "<figcaption>fig99_&lt;svg onload=alert(2)&gt;&amp;amp;.png</figcaption>" in text
+    assert "<figcaption>fig99_&lt;svg onload=alert(2)&gt;&amp;amp;.png (click for full resolution)</figcaption>" in text
     assert 'src="figures/fig19_x%22%20onerror%3D%22alert%281%29%3Cb%3E.png"' in text
     assert "&lt;img src=x onerror=alert(3)&gt;" in text
 

@@ -8,7 +8,7 @@ from flexreshape.structure.figures import classify_modes, mode_shapes
 
 
 def test_mode_shape_figure_writes_a_png(tmp_path):
-    path = mode_shape_figure(tmp_path / "fig9.png")
+    (path,) = mode_shape_figure(tmp_path / "fig9.png")
     img = mpimg.imread(path)
     assert img.shape[0] > 300 and img.shape[1] > 600
     assert np.std(img[..., :3]) > 0.01  # not a blank canvas

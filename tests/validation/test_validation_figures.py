@@ -36,12 +36,12 @@ def pieces(synthetic_loop):
 def test_model_comparison_and_release_figures_are_png(tmp_path, pieces):
     # Figs. 16 and 17b are written by the end-to-end run_validation test.
     _, frfs, preds, _ = pieces
-    paths = [figure17a_model_comparison(tmp_path / "a" / "f17a.png", frfs[-1.0], {"model": preds[-1.0]})]
+    paths = [*figure17a_model_comparison(tmp_path / "a" / "f17a.png", frfs[-1.0], {"model": preds[-1.0]})]
     t = np.arange(4000) / FS
     y = np.where(t < 1, np.sin(62 * t), np.exp(-3 * (t - 1)) * np.sin(62 * t))
     rec = Recording(FS, y, np.zeros((t.size, 2)), np.zeros((t.size, 2)), np.zeros(t.size), True)
     rel = SineRelease(10.0, 0.005, 0, 0, 2000, rec, {1.0: rec})
-    paths.append(figure19_sine_release(tmp_path / "f19.png", rel, settling={1.0: 100.0}))
+    paths.extend(figure19_sine_release(tmp_path / "f19.png", rel, settling={1.0: 100.0}))
     for p in paths:
         assert p.read_bytes()[:4] == PNG and p.stat().st_size > 10_000
 

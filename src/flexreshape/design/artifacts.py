@@ -11,6 +11,7 @@ from pathlib import Path
 import control
 import numpy as np
 
+from flexreshape.figure_files import figure_formats as figure_formats_of
 from flexreshape.runtime import export_c
 
 from .discrete import discretise_design, write_design_controller
@@ -30,9 +31,10 @@ __all__ = ["write_design_artifacts"]
 
 def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: DesignWeights,
                            design: ReshapingDesign, *, dt: float = 5e-4, G_exp=None,
-                           sweep_alphas=None) -> dict:
-    """Write ``figures/fig11_reference.png``, ``fig12_controller.png``, ``fig13_sensitivity.png``,
-    ``controller.json`` and ``controller.c`` under ``out_dir``; return the summary for ``summary.json``.
+                           sweep_alphas=None, figure_formats=None) -> dict:
+    """Write ``figures/fig11_reference``, ``fig12_controller``, ``fig13_sensitivity`` (in
+    ``figure_formats``), ``controller.json`` and ``controller.c`` under ``out_dir``; return the
+    summary for ``summary.json``.
 
     Parameters
     ----------
@@ -48,14 +50,17 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
     G_exp : UncertainSystem or control.StateSpace, optional
         The design's plant. Given, the limit of performance and the achieved nominal norm are
         swept over ``sweep_alphas`` (summary ``performance_limit``, ``gamma_alpha_sweep``) and
-        ``fig13_performance_limit.png`` is written.
+        ``fig13_performance_limit`` is written.
     sweep_alphas : array_like, optional
         Default: 21 values from -1 to 1 (the mu sweep's grid).
+    figure_formats : str, sequence of str or None
+        Formats of the figures (:func:`~flexreshape.figure_files.figure_formats`; None: PNG).
 
     Returns
     -------
     dict
-        ``{"summary": {gamma, gamma_per_alpha, ...}, "artifacts": [paths]}`` (SI units, Hz).
+        ``{"summary": {gamma, gamma_per_alpha, ...}, "artifacts": [paths]}`` (SI units, Hz); the
+        artifacts are every file written, each figure once per format.
 
     Raises
     ------
@@ -72,11 +77,12 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         raise TypeError(f"design must be a ReshapingDesign, got {type(design).__name__}")
     out = Path(out_dir)
     figs = out / "figures"
+    fmt = figure_formats_of(figure_formats)
     arts = [
-        figure11_reference(figs / "fig11_reference.png", reference, G_yu),
-        figure12_controller(figs / "fig12_controller.png", design.controller),
-        figure13_sensitivity(figs / "fig13_sensitivity.png", G_yu, reference, weights,
-                             design.controller, gamma=design.gamma),
+        *figure11_reference(figs / "fig11_reference.png", reference, G_yu, formats=fmt),
+        *figure12_controller(figs / "fig12_controller.png", design.controller, formats=fmt),
+        *figure13_sensitivity(figs / "fig13_sensitivity.png", G_yu, reference, weights,
+                              design.controller, gamma=design.gamma, formats=fmt),
     ]
     disc = discretise_design(design.controller, G_yu, dt=dt)
     # the exact eq. (24) controller runs (validation, controller.json's realisation, the C
@@ -98,8 +104,9 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
     if G_exp is not None:
         alphas = np.linspace(-1.0, 1.0, 21) if sweep_alphas is None else sweep_alphas
         sw = limit_sweep(G_exp, reference, weights, alphas, design.controller)
-        arts.append(figure13_performance_limit(figs / "fig13_performance_limit.png", G_exp, reference,
-                                                weights, design.controller, sw, gamma=design.gamma))
+        arts.extend(figure13_performance_limit(figs / "fig13_performance_limit.png", G_exp, reference,
+                                               weights, design.controller, sw, gamma=design.gamma,
+                                               formats=fmt))
         k, j = int(np.argmax(sw.limit)), int(np.argmax(sw.achieved))
         sweep = {
             # no LTI controller of any order reaches a closed-loop norm below this (Parrott,

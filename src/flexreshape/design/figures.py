@@ -1,4 +1,4 @@
-"""PNG writers for the design figures of the paper: Fig. 11 (H(alpha)), Fig. 12 (K(alpha)),
+"""Writers of the design figures of the paper (PNG, SVG or PDF): Fig. 11 (H(alpha)), Fig. 12 (K(alpha)),
 Fig. 13 (sensitivity and its algebraic bounds, and beside it the frequency-wise limit of
 performance against the achieved closed loop; not in the paper). Frequencies in Hz on log axes,
 gains in dB."""
@@ -14,6 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..figure_files import figure_style, save_figure  # noqa: E402
 from .limits import LimitSweep, loop_sensitivity, performance_limit, sensitivity_bounds  # noqa: E402
 from .reference import ReferenceModel  # noqa: E402
 from .weights import DesignWeights  # noqa: E402
@@ -48,28 +49,30 @@ def _colors(n):
 def _check_path(path):
     if not isinstance(path, str | Path):
         raise TypeError(f"path must be a str or Path, got {type(path).__name__}")
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    return p
+    return Path(path)
 
 
+@figure_style()
 def figure11_reference(path, reference: ReferenceModel, G_yu, *, alphas=_ALPHAS,
-                       f_range_hz=(1.0, 300.0)) -> Path:
+                       f_range_hz=(1.0, 300.0), formats=None) -> tuple[Path, ...]:
     """Fig. 11: gains of H(alpha) against G_yu (one panel per input) and the pole maps.
 
     Parameters
     ----------
     path : str or Path
-        PNG file to write.
+        The figure file (its suffix is replaced by each format's).
     reference : ReferenceModel
     G_yu : control.StateSpace
         Nominal open-loop plant (rad/V).
     alphas : sequence of float
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     References
     ----------
@@ -96,7 +99,7 @@ def figure11_reference(path, reference: ReferenceModel, G_yu, *, alphas=_ALPHAS,
         ax.set_ylabel("gain (dB rad/V)")
         ax.set_title(f"(a) input u{j + 1} -> y: H(alpha) vs G_yu")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend()
     ax = axes[-1]
     lam = np.linalg.eigvals(G.A)
     lam = lam[lam.imag >= 0]
@@ -115,14 +118,14 @@ def figure11_reference(path, reference: ReferenceModel, G_yu, *, alphas=_ALPHAS,
     ax.set_ylim(0, max(80.0, 1.1 * reference.f_max_hz))
     ax.set_xlim(right=0.5)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="center")
+    ax.legend(loc="center")
     fig.tight_layout()
-    fig.savefig(p, dpi=130)
-    plt.close(fig)
-    return p
+    return save_figure(fig, p, formats)
 
 
-def figure12_controller(path, controller, *, alphas=_ALPHAS, f_range_hz=(1.0, 300.0)) -> Path:
+@figure_style()
+def figure12_controller(path, controller, *, alphas=_ALPHAS, f_range_hz=(1.0, 300.0),
+                        formats=None) -> tuple[Path, ...]:
     """Fig. 12: gains (one panel per controller output) and poles of K(alpha) over alpha.
 
     Parameters
@@ -131,10 +134,13 @@ def figure12_controller(path, controller, *, alphas=_ALPHAS, f_range_hz=(1.0, 30
     controller : LPVStateSpace (``.at(alpha)``) or pair (K0, K1) of control.StateSpace
     alphas : sequence of float
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     References
     ----------
@@ -165,7 +171,7 @@ def figure12_controller(path, controller, *, alphas=_ALPHAS, f_range_hz=(1.0, 30
         ax.set_ylabel("gain (dB V/rad)")
         ax.set_title(f"(a) controller gain y_k -> u_k{j + 1} over alpha")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend()
     ax = axes[-1]
     for a, K, c in zip(alphas, Ks, cols, strict=True):
         lam = np.linalg.eigvals(K.A)
@@ -176,16 +182,15 @@ def figure12_controller(path, controller, *, alphas=_ALPHAS, f_range_hz=(1.0, 30
     ax.set_ylabel("imaginary part (Hz)")
     ax.set_title("(b) controller poles over alpha (upper half-plane)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend()
     fig.tight_layout()
-    fig.savefig(p, dpi=130)
-    plt.close(fig)
-    return p
+    return save_figure(fig, p, formats)
 
 
+@figure_style()
 def figure13_sensitivity(path, G_yu, reference: ReferenceModel, weights: DesignWeights, controller,
                          *, gamma: float = 1.0, alphas=(-1.0, 0.0, 1.0),
-                         f_range_hz=(1.0, 500.0)) -> Path:
+                         f_range_hz=(1.0, 500.0), formats=None) -> tuple[Path, ...]:
     """Fig. 13: achieved |S(alpha)| inside the algebraic bounds of eqs. (33) and (35).
 
     The shaded regions are the forbidden ones: below the tracking lower bound and above
@@ -202,10 +207,13 @@ def figure13_sensitivity(path, G_yu, reference: ReferenceModel, weights: DesignW
         The level for which the bounds are drawn (the achieved gamma).
     alphas : sequence of float
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     References
     ----------
@@ -248,16 +256,16 @@ def figure13_sensitivity(path, G_yu, reference: ReferenceModel, weights: DesignW
         ax.set_title(f"({tag}) alpha = {a:g}: |S| vs bounds at gamma = {gamma:.3g}")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("|S| (dB)")
-    axes[0].legend(fontsize=7, loc="lower left")
+    axes[0].legend(loc="lower left")
     fig.tight_layout()
-    fig.savefig(p, dpi=130)
-    plt.close(fig)
-    return p
+    return save_figure(fig, p, formats)
 
 
+@figure_style()
 def figure13_performance_limit(path, G_exp, reference: ReferenceModel, weights: DesignWeights,
                                 controller, sweep: LimitSweep, *, gamma: float,
-                                alphas=(-1.0, 0.0, 1.0), f_range_hz=(1.0, 300.0)) -> Path:
+                                alphas=(-1.0, 0.0, 1.0), f_range_hz=(1.0, 300.0),
+                                formats=None) -> tuple[Path, ...]:
     """Fig. 13, second panel set: the limit of performance (:func:`performance_limit`) against the achieved loop.
 
     (a) per frequency, the smallest ``sigma_max`` of the weighted closed loop that any controller
@@ -278,10 +286,13 @@ def figure13_performance_limit(path, G_exp, reference: ReferenceModel, weights: 
     alphas : sequence of float
         The alphas of panel (a).
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
     """
     from .plant import closed_loop, generalized_plant
 
@@ -304,7 +315,7 @@ def figure13_performance_limit(path, G_exp, reference: ReferenceModel, weights: 
     ax.set_ylabel(r"$\sigma_{max}$ of the weighted closed loop (-)")
     ax.set_title("(a) limit of performance (any controller) vs achieved")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="lower left")
+    ax.legend(ncol=2, loc="lower left")
     bx.plot(sweep.alphas, sweep.limit, "o-", color="tab:red", ms=3,
             label="limit of performance (no LTI controller below)")
     bx.plot(sweep.alphas, sweep.achieved, "s-", color="tab:blue", ms=3,
@@ -316,8 +327,6 @@ def figure13_performance_limit(path, G_exp, reference: ReferenceModel, weights: 
     bx.set_title("(b) per frozen alpha")
     bx.set_ylim(0, max(1.2, 1.1 * float(np.max(np.r_[sweep.limit, sweep.achieved[np.isfinite(sweep.achieved)]]))))
     bx.grid(True, alpha=0.3)
-    bx.legend(fontsize=7, loc="best")
+    bx.legend(loc="best")
     fig.tight_layout()
-    fig.savefig(p, dpi=130)
-    plt.close(fig)
-    return p
+    return save_figure(fig, p, formats)

@@ -1,4 +1,4 @@
-"""Figures of the robust analysis (paper Figs. 14a, 14b, 15, 18) as PNG files."""
+"""Figures of the robust analysis (paper Figs. 14a, 14b, 15, 18) as PNG, SVG or PDF files."""
 
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 
+from ..figure_files import figure_style, save_figure  # noqa: E402
+
 __all__ = ["figure14a_mu_surface", "figure14b_mu_subsets", "figure15_worst_case",
            "figure18_virtual_sensing", "write_robust_figures"]
 
@@ -19,27 +21,23 @@ _SUBSET_LABELS = {"combined": r"combined $\Delta$", "modal": r"$\Delta_{mod}$ al
 _COLOURS = {"combined": "k", "modal": "C0", "additive": "C1", "multiplicative": "C2"}
 
 
-def _save(fig, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
-
-
-def figure14a_mu_surface(path, sweep) -> Path:
+@figure_style()
+def figure14a_mu_surface(path, sweep, *, formats=None) -> tuple[Path, ...]:
     """Fig. 14a: upper bound on mu over scheduling parameter and frequency (combined Delta).
 
     Parameters
     ----------
     path : path-like
-        PNG file.
+        The figure file (its suffix is replaced by each format's).
     sweep : StabilitySweep
         Usually ``stability["combined"]``.
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
     """
     f = sweep.omega / (2 * np.pi)
     fig, ax = plt.subplots(figsize=(8, 4.6), layout="constrained")
@@ -57,11 +55,12 @@ def figure14a_mu_surface(path, sweep) -> Path:
     ax.set_ylabel(r"scheduling parameter $\alpha$ (-)")
     ax.set_title(r"Robust stability: $\mu$ upper bound over $\alpha$ and frequency "
                  f"({sweep.subset} uncertainty)")
-    ax.legend(loc="upper right", fontsize=8)
-    return _save(fig, path)
+    ax.legend(loc="upper right")
+    return save_figure(fig, path, formats)
 
 
-def figure14b_mu_subsets(path, stability: dict) -> Path:
+@figure_style()
+def figure14b_mu_subsets(path, stability: dict, *, formats=None) -> tuple[Path, ...]:
     """Fig. 14b: side views, max over alpha of the upper (solid) and lower (dashed) mu bounds
     per uncertainty subset against frequency.
 
@@ -70,10 +69,13 @@ def figure14b_mu_subsets(path, stability: dict) -> Path:
     path : path-like
     stability : dict
         Subset name -> StabilitySweep.
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
     """
     fig, ax = plt.subplots(figsize=(8, 4.6), layout="constrained")
     for name, s in stability.items():
@@ -94,11 +96,12 @@ def figure14b_mu_subsets(path, stability: dict) -> Path:
     ax.set_ylabel(r"$\max_\alpha \mu_\Delta(M(\alpha, j\omega))$ (-)")
     ax.set_title(r"Robust stability: $\mu$ bounds per uncertainty subset (max over $\alpha$)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    return _save(fig, path)
+    ax.legend(ncol=2)
+    return save_figure(fig, path, formats)
 
 
-def figure15_worst_case(path, performance: dict) -> Path:
+@figure_style()
+def figure15_worst_case(path, performance: dict, *, formats=None) -> tuple[Path, ...]:
     """Fig. 15: worst-case gain upper bounds (max over alpha) of ``[d_r{1} d_n] -> p`` (rad) and
     ``-> u{1}`` (V) against frequency, for each uncertainty scaling epsilon, with the nominal gain
     and the requirement ``|w_p|``, ``|w_u|``.
@@ -108,10 +111,13 @@ def figure15_worst_case(path, performance: dict) -> Path:
     path : path-like
     performance : dict
         ``(channel, epsilon)`` -> PerformanceSweep.
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
     """
     channels = [c for c in ("p", "u1") if any(k[0] == c for k in performance)]
     fig, axes = plt.subplots(1, max(1, len(channels)), figsize=(12, 4.6), layout="constrained",
@@ -161,22 +167,26 @@ def figure15_worst_case(path, performance: dict) -> Path:
         ax.set_ylabel(f"worst-case gain ({units[ch][0]} per unit input ASD)")
         ax.set_title(units[ch][1])
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend()
     fig.suptitle(r"Worst-case gains over $\alpha$ for scaled uncertainty sets $\epsilon\Delta$")
-    return _save(fig, path)
+    return save_figure(fig, path, formats)
 
 
-def figure18_virtual_sensing(path, sensing) -> Path:
+@figure_style()
+def figure18_virtual_sensing(path, sensing, *, formats=None) -> tuple[Path, ...]:
     """Fig. 18: ASD of the proof-mass strokes z1, z2 for unit-ASD ``d_r``, open and closed loop.
 
     Parameters
     ----------
     path : path-like
     sensing : VirtualSensing
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
     """
     f = sensing.omega / (2 * np.pi)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), layout="constrained", sharey=True)
@@ -189,19 +199,24 @@ def figure18_virtual_sensing(path, sensing) -> Path:
         ax.set_xlabel("frequency (Hz)")
         ax.set_title(f"proof mass {j + 1}: stroke z{j + 1} relative to its casing")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend()
     axes[0].set_ylabel(r"ASD of $z_i$ (m/$\sqrt{Hz}$) for unit-ASD $d_r$")
     fig.suptitle(r"Virtual sensing with $G_{sys}$: $d_r \to [z_1\ z_2]$ in the Fig. 10 loop")
-    return _save(fig, path)
+    return save_figure(fig, path, formats)
 
 
-def write_robust_figures(out_dir, stability: dict, performance: dict, sensing=None) -> dict:
-    """Write Figs. 14a, 14b, 15 (and 18 with ``sensing``) into ``out_dir``; name -> path."""
+def write_robust_figures(out_dir, stability: dict, performance: dict, sensing=None, *,
+                         formats=None) -> dict:
+    """Write Figs. 14a, 14b, 15 (and 18 with ``sensing``) into ``out_dir`` in ``formats``
+    (:func:`~flexreshape.figure_files.figure_formats`; None: PNG); name -> the files written."""
     out_dir = Path(out_dir)
-    figs = {"fig14a": figure14a_mu_surface(out_dir / "fig14a_mu_surface.png", stability["combined"]),
-            "fig14b": figure14b_mu_subsets(out_dir / "fig14b_mu_subsets.png", stability)}
+    figs = {"fig14a": figure14a_mu_surface(out_dir / "fig14a_mu_surface.png", stability["combined"],
+                                           formats=formats),
+            "fig14b": figure14b_mu_subsets(out_dir / "fig14b_mu_subsets.png", stability, formats=formats)}
     if performance:
-        figs["fig15"] = figure15_worst_case(out_dir / "fig15_worst_case_gains.png", performance)
+        figs["fig15"] = figure15_worst_case(out_dir / "fig15_worst_case_gains.png", performance,
+                                            formats=formats)
     if sensing is not None:
-        figs["fig18"] = figure18_virtual_sensing(out_dir / "fig18_virtual_sensing.png", sensing)
+        figs["fig18"] = figure18_virtual_sensing(out_dir / "fig18_virtual_sensing.png", sensing,
+                                                 formats=formats)
     return figs

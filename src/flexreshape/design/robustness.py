@@ -628,7 +628,8 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
                    epsilons=(0.25, 0.5, 0.75, 1.0), wc_alphas=None, wc_omega=None,
                    subsets: Mapping | None = None, subset_alphas=None, curve_points: int = 0,
                    certify: bool = False, seed: int = 0,
-                   out_dir=None, progress: Callable | None = None) -> RobustAnalysis:
+                   out_dir=None, figure_formats=None,
+                   progress: Callable | None = None) -> RobustAnalysis:
     """Robust analysis of ``K(alpha)`` on ``G_exp`` before deployment (paper §4.1).
 
     Parameters
@@ -667,7 +668,9 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
         Interval certificates between grid points (``fully_certified``); slower.
     seed : int
     out_dir : path, optional
-        Writes Figs. 14a, 14b, 15 and 18 (PNG) there.
+        Writes Figs. 14a, 14b, 15 and 18 there.
+    figure_formats : str, sequence of str or None
+        Their formats (:func:`~flexreshape.figure_files.figure_formats`; None: PNG).
     progress : callable(str), optional
         Called with a line per analysed loop.
 
@@ -744,6 +747,6 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
     if out_dir is not None:
         from .robust_figures import write_robust_figures
 
-        figures = write_robust_figures(Path(out_dir), stab, perf, sensing)
+        figures = write_robust_figures(Path(out_dir), stab, perf, sensing, formats=figure_formats)
     return RobustAnalysis(stability=stab, performance=perf, sensing=sensing, summary=summary,
                           figures=figures)

@@ -1,7 +1,8 @@
-"""Figures of the identification (paper Figs. 2a, 2b, 3 and 4b), written as PNG files.
+"""Figures of the identification (paper Figs. 2a, 2b, 3 and 4b), written as PNG, SVG or PDF files.
 
-Each function takes results of :mod:`flexreshape.ident` and a path, draws with matplotlib's object API
-(no global state besides the figure it creates) and returns the path written.
+Each function takes results of :mod:`flexreshape.ident`, a path and the formats
+(:func:`flexreshape.figure_files.save_figure`), draws with matplotlib's object API in the shared
+style (no global state besides the figure it creates) and returns the files written.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from flexreshape.errors import ArgumentError
+from flexreshape.figure_files import figure_style, save_figure
 
 from .excitation import Phase  # noqa: E402
 from .io import Recording  # noqa: E402
@@ -23,14 +25,6 @@ from .modal import frequency_response  # noqa: E402
 from .spectral import Spectrum, amplitude_spectral_density, cumulative_rms  # noqa: E402
 
 __all__ = ["plot_experiment", "plot_noise_spectrum", "plot_frf_fit", "plot_uncertainty_effects", "write_figures"]
-
-
-def _save(fig, path) -> Path:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    return p
 
 
 def _envelope(t, x, n_bins=4000):
@@ -44,7 +38,9 @@ def _envelope(t, x, n_bins=4000):
     return np.repeat(tb, 2), np.column_stack([xb.min(1), xb.max(1)]).ravel()
 
 
-def plot_experiment(recording: Recording, phases, path, *, y_scale: float = 1e6, y_unit: str = "urad") -> Path:
+@figure_style()
+def plot_experiment(recording: Recording, phases, path, *, y_scale: float = 1e6, y_unit: str = "urad",
+                    formats=None) -> tuple[Path, ...]:
     """Fig. 2a: actuator voltages and measured deflection of one identification experiment.
 
     Parameters
@@ -53,13 +49,16 @@ def plot_experiment(recording: Recording, phases, path, *, y_scale: float = 1e6,
     phases : sequence of Phase
         Labelled regions (shaded: (a) noise, (b), (c) actuator phases).
     path : str or Path
-        PNG file.
+        The figure file (its suffix is replaced by each format's).
     y_scale, y_unit
         Output scaling for display (default rad -> urad).
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
     """
     t = np.arange(recording.n_samples) / recording.fs_hz
     n_u = recording.u.shape[1]
@@ -82,10 +81,12 @@ def plot_experiment(recording: Recording, phases, path, *, y_scale: float = 1e6,
                      transform=axes[0].get_xaxis_transform(), ha="center")
     axes[0].set_title("Identification experiment: actuator voltages and measured deflection")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path, formats)
 
 
-def plot_noise_spectrum(noise_spectra, path, *, weight=None, band_hz=(7.0, 160.0), unit: str = "rad") -> Path:
+@figure_style()
+def plot_noise_spectrum(noise_spectra, path, *, weight=None, band_hz=(7.0, 160.0), unit: str = "rad",
+                        formats=None) -> tuple[Path, ...]:
     """Fig. 2b: largest noise ASD over the experiments, its cumulative RMS, and the bound W_n (eq. 1).
 
     Parameters
@@ -98,10 +99,13 @@ def plot_noise_spectrum(noise_spectra, path, *, weight=None, band_hz=(7.0, 160.0
     band_hz : (float, float)
     unit : str
         Output unit for the labels.
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
     """
     spectra = [s for s in noise_spectra if isinstance(s, Spectrum)]
     if not spectra:
@@ -122,15 +126,16 @@ def plot_noise_spectrum(noise_spectra, path, *, weight=None, band_hz=(7.0, 160.0
     ax2.set_ylabel(f"cumulative RMS [u{unit}]")
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
+    ax.legend(h1 + h2, l1 + l2, loc="upper right")
     ax.set_title("Sensor noise with zero actuator signals: ASD, cumulative RMS and noise weight")
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path, formats)
 
 
+@figure_style()
 def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: str = "rad/V",
-                 lpm=None) -> Path:
+                 lpm=None, formats=None) -> tuple[Path, ...]:
     """Fig. 3: FRF gains of every experiment, the fitted G_yu, and the minimum coherence, per channel.
 
     Parameters
@@ -144,10 +149,13 @@ def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: s
         Frequency range shown (Hz).
     lpm : sequence of LocalPolynomialEstimate, optional
         One pooled LPM estimate per channel (the data G_yu was fitted to), drawn over the H1 curves.
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
     """
     n_u = len(frfs_per_channel)
     fig, axes = plt.subplots(2, n_u, sharex=True, figsize=(6 * n_u, 6), gridspec_kw={"height_ratios": [3, 1]},
@@ -165,7 +173,7 @@ def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: s
         ax.loglog(fm, np.abs(frequency_response(model, 2 * np.pi * fm)[:, 0, j]), "k", lw=1.2, label="model G_yu")
         ax.set_ylabel(f"gain [{unit}]")
         ax.set_title(f"(%s) u{{{j + 1}}} -> y" % "abcdefgh"[j])
-        ax.legend(fontsize=8)
+        ax.legend()
         ax.grid(True, which="both", alpha=0.3)
         cmin = np.min([e.coherence[sel] for e in est], axis=0)
         axc.semilogx(f[sel], cmin, lw=0.5, color="C3")
@@ -175,12 +183,14 @@ def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: s
         axc.grid(True, which="both", alpha=0.3)
     fig.suptitle("Estimated FRFs, fitted model and minimum coherence over the experiments")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path, formats)
 
 
+@figure_style()
 def plot_uncertainty_effects(
-    model, path, *, channel: int = 1, band_hz=(1.0, 1000.0), n_samples: int = 20, rng=None, unit: str = "rad/V"
-) -> Path:
+    model, path, *, channel: int = 1, band_hz=(1.0, 1000.0), n_samples: int = 20, rng=None, unit: str = "rad/V",
+    formats=None,
+) -> tuple[Path, ...]:
     """Fig. 4b: effect of each uncertainty set on the gain of u{channel+1} -> y.
 
     Draws, for the modal, additive, multiplicative and combined models, ``n_samples`` random
@@ -195,10 +205,13 @@ def plot_uncertainty_effects(
     band_hz : (float, float)
     n_samples : int
     rng : numpy.random.Generator or int or None
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
     """
     rng = np.random.default_rng(rng)
     f = np.geomspace(*band_hz, 1500)
@@ -214,17 +227,18 @@ def plot_uncertainty_effects(
         ax.loglog(f, nominal, "k", lw=1.2, label="nominal G_yu")
         ax.set_title(f"{name} uncertainty")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, loc="lower left")
+        ax.legend(loc="lower left")
     for ax in axes[1]:
         ax.set_xlabel("frequency [Hz]")
     for ax in axes[:, 0]:
         ax.set_ylabel(f"gain u{{{channel + 1}}} -> y [{unit}]")
     fig.suptitle(f"Effect of each uncertainty set on u{{{channel + 1}}} -> y")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path, formats)
 
 
-def write_figures(identification, recordings, model, out_dir, *, n_samples: int = 20, rng=0) -> dict[str, Path]:
+def write_figures(identification, recordings, model, out_dir, *, n_samples: int = 20, rng=0,
+                  formats=None) -> dict[str, tuple[Path, ...]]:
     """Write Figs. 2a, 2b, 3 and 4b of the identification stage into ``out_dir``.
 
     Parameters
@@ -237,11 +251,13 @@ def write_figures(identification, recordings, model, out_dir, *, n_samples: int 
     n_samples : int
         Random instances per uncertainty set in Fig. 4b.
     rng : seed for the uncertainty samples of Fig. 4b.
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.figure_formats`; None: PNG).
 
     Returns
     -------
     dict
-        Figure name -> path written.
+        Figure name -> the files written (one per format).
     """
     out = Path(out_dir)
     n_u = len(identification.spectra[0].frf)
@@ -249,13 +265,15 @@ def write_figures(identification, recordings, model, out_dir, *, n_samples: int 
     if getattr(identification, "estimator", "welch") == "lpm":
         lpm = [pooled_estimate(identification.frfs(j)) for j in range(n_u)]
     paths = {
-        "fig2a": plot_experiment(recordings[0], identification.spectra[0].phases, out / "fig2a_experiment.png"),
+        "fig2a": plot_experiment(recordings[0], identification.spectra[0].phases, out / "fig2a_experiment.png",
+                                 formats=formats),
         "fig3": plot_frf_fit([identification.welch_frfs(j) for j in range(n_u)], identification.plant.system,
-                             out / "fig3_frf_fit.png", lpm=lpm),
+                             out / "fig3_frf_fit.png", lpm=lpm, formats=formats),
         "fig4b": plot_uncertainty_effects(model, out / "fig4b_uncertainty.png", channel=min(1, n_u - 1),
-                                          n_samples=n_samples, rng=rng),
+                                          n_samples=n_samples, rng=rng, formats=formats),
     }
     noises = [s.noise for s in identification.spectra if s.noise is not None]
     if noises:
-        paths["fig2b"] = plot_noise_spectrum(noises, out / "fig2b_noise.png", weight=identification.noise_weight)
+        paths["fig2b"] = plot_noise_spectrum(noises, out / "fig2b_noise.png", weight=identification.noise_weight,
+                                             formats=formats)
     return paths

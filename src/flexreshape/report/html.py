@@ -13,10 +13,11 @@ import urllib.parse
 from pathlib import Path
 
 from .. import atomic
+from ..figure_files import FIGURE_FORMATS, SHOWN_FORMATS
 from .catalog import PAPER_FIGURES
 from .verdict import Verdict, is_quick, verdict_line, verdicts
 
-__all__ = ["write_report", "figure_files", "render_report"]
+__all__ = ["write_report", "figure_files", "figure_formats_of", "render_report"]
 
 # summary key, label, key of the paper's number in summary["paper"] (None: the paper prints none),
 # the paper's figure the number belongs to
@@ -119,28 +120,60 @@ def _anchor(label: str) -> str:
     return "fig-" + label
 
 
-def figure_files(fig_dir: Path, only=None) -> dict[str, list[Path]]:
-    """Our PNGs grouped by the paper's figure label (``fig09_x.png`` -> ``"9"``, ``fig14a_y.png`` -> ``"14a"``).
+def _format_of(f: Path) -> str | None:
+    fmt = f.suffix.lower().lstrip(".")
+    return fmt if fmt in FIGURE_FORMATS else None
 
+
+def figure_files(fig_dir: Path, only=None) -> dict[str, list[Path]]:
+    """Our figures grouped by the paper's figure label (``fig09_x.png`` -> ``"9"``, ``fig14a_y.svg`` -> ``"14a"``),
+    one file per figure: the one the report shows, its PNG, else its SVG, else its PDF (linked only).
+
+    A figure is a stem; its files in the other formats are :func:`figure_formats_of` it.
     ``only``: the file names to consider (the figures of the valid stage records); None: all.
     """
     out: dict[str, list[Path]] = {}
     if not fig_dir.exists():
         return out
-    for f in sorted(fig_dir.glob("*.png")):
-        if only is not None and f.name not in only:
+    stems: dict[str, dict[str, Path]] = {}
+    for f in sorted(fig_dir.iterdir()):
+        fmt = _format_of(f)
+        if fmt is None or not f.is_file() or (only is not None and f.name not in only):
             continue
-        m = _STEM.match(f.name)
+        stems.setdefault(f.stem, {})[fmt] = f
+    for stem in sorted(stems):
+        m = _STEM.match(stem)
         if m:
-            out.setdefault(m.group(1) + m.group(2), []).append(f)
+            files = stems[stem]
+            shown = next(files[k] for k in FIGURE_FORMATS if k in files)
+            out.setdefault(m.group(1) + m.group(2), []).append(shown)
     return out
 
 
-def _img(name: str) -> str:
-    """Our figure at page width, a link to the file at full resolution."""
+def figure_formats_of(shown: Path, only=None) -> list[Path]:
+    """The files of the figure ``shown`` (a file of :func:`figure_files`) in its other formats, in
+    the order png, svg, pdf: the same stem in the same folder (``only``: as there)."""
+    out = []
+    for fmt in FIGURE_FORMATS:
+        f = shown.with_suffix("." + fmt)
+        if f.name != shown.name and f.is_file() and (only is None or f.name in only):
+            out.append(f)
+    return out
+
+
+def _img(f: Path, only=None) -> str:
+    """Our figure at page width, a link to the file at full resolution and to its other formats;
+    a figure that has no PNG or SVG (a PDF only) is a link."""
+    name = f.name
     src, alt = _src(name), html.escape(name)
+    others = ", ".join(f'<a href="{_src(o.name)}">{html.escape(o.suffix.lstrip(".").upper())}</a>'
+                       for o in figure_formats_of(f, only))
+    also = f"; also as {others}" if others else ""
+    if _format_of(f) not in SHOWN_FORMATS:
+        return (f'<figure><p><a href="{src}">{alt}</a></p><figcaption>{alt} (a browser cannot show '
+                f"this format inline: open the file){also}</figcaption></figure>")
     return (f'<figure><a href="{src}"><img src="{src}" alt="{alt}"></a>'
-            f"<figcaption>{alt} (click for full resolution)</figcaption></figure>")
+            f"<figcaption>{alt} (click for full resolution{also})</figcaption></figure>")
 
 
 def _mark(v: Verdict) -> str:
@@ -196,7 +229,7 @@ def _stages_section(summary: dict, stages) -> str:
             f"<th>Status</th><th>Reason</th><th>Runtime (s)</th></tr>{rows}</table></div></section>")
 
 
-def _figure_sections(summary: dict, files: dict[str, list[Path]], vs: list[Verdict]) -> str:
+def _figure_sections(summary: dict, files: dict[str, list[Path]], vs: list[Verdict], only=None) -> str:
     out = []
     for fig in PAPER_FIGURES:
         ours = files.get(fig.label, [])
@@ -210,7 +243,7 @@ def _figure_sections(summary: dict, files: dict[str, list[Path]], vs: list[Verdi
             ours_box = (f"<p><em>Diagram or photo in the paper; its equivalent here:</em> "
                         f"{html.escape(fig.diagram)}</p>{ours_box}")
         elif ours:
-            body = "".join(_img(f.name) for f in ours)
+            body = "".join(_img(f, only) for f in ours)
         else:
             body = ("<p><em>not produced by this run</em> (its stage has no current result: see the "
                     '<a href="#stages">stage table</a>)</p>')
@@ -221,6 +254,20 @@ def _figure_sections(summary: dict, files: dict[str, list[Path]], vs: list[Verdi
             f'<div><p class="label">This run</p>{ours_box or "<p>no numbers: the figure below</p>"}</div></div>'
             f'{body}<p class="top"><a href="#contents">back to contents</a></p></section>')
     return "".join(out)
+
+
+def _formats_note(summary: dict) -> str:
+    """What the page shows when the run's figures were asked for in formats a browser cannot show inline."""
+    asked = sorted({tuple(c["figure_formats"]) for c in (summary.get("settings") or {}).values()
+                    if isinstance(c, dict) and isinstance(c.get("figure_formats"), list | tuple)
+                    and c["figure_formats"]})
+    hidden = [a for a in asked if not any(f in SHOWN_FORMATS for f in a)]
+    if not hidden:
+        return ""
+    names = " / ".join(",".join(a).upper() for a in hidden)
+    return (f"<p>The figures were asked for as {html.escape(names)} (<code>--format</code>), which a "
+            "browser does not show inside a page: the run wrote a PNG of each beside it for this page, "
+            "and each figure links its file.</p>")
 
 
 def _verified_figures(summary: dict) -> set[str]:
@@ -306,11 +353,10 @@ def _files_section(summary: dict) -> str:
 def render_report(summary: dict, stages, fig_dir: Path) -> str:
     """The report's HTML for ``summary`` with the figures found in ``fig_dir`` (see ``write_report``)."""
     vs = verdicts(summary)
-    files = figure_files(Path(fig_dir), only=_verified_figures(summary))
+    only = _verified_figures(summary)
+    files = figure_files(Path(fig_dir), only=only)
     known = {f.label for f in PAPER_FIGURES}
-    extra = [f.name for lab, fs in files.items() if lab not in known for f in fs]
-    extra_html = "".join(f'<figure><a href="{_src(n)}"><img src="{_src(n)}" alt="{html.escape(n)}">'
-                         f"</a><figcaption>{html.escape(n)}</figcaption></figure>" for n in extra)
+    extra_html = "".join(_img(f, only) for lab, fs in files.items() if lab not in known for f in fs)
     mode = "quick (short records)" if is_quick(summary) else "full"
     structures = sorted({str(c["structure"]) for c in (summary.get("settings") or {}).values()
                          if isinstance(c, dict) and c.get("structure")})
@@ -333,7 +379,8 @@ def render_report(summary: dict, stages, fig_dir: Path) -> str:
 <p>For each of the paper's figures: its number and caption, the result the paper states, and beside it what
 this run computed, with marks where a verdict belongs to the figure. Below: the same figure regenerated from
 the digital twin by this run (click a figure to open it at full resolution).</p>
-{_figure_sections(summary, files, vs)}</section>
+{_formats_note(summary)}
+{_figure_sections(summary, files, vs, only)}</section>
 {'<section id="other-figures"><h2>Other figures</h2>' + extra_html + '</section>' if extra_html else ''}
 {_files_section(summary)}
 </body></html>"""

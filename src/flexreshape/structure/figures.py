@@ -61,26 +61,37 @@ def classify_modes(W, z) -> list[str]:
     return names
 
 
-def mode_shape_figure(path, params: TestbedParameters = CALIBRATED, n_modes: int = 6) -> Path:
-    """Write the mode shapes of the undamped analytical model as a PNG (paper Fig. 9).
+def mode_shape_figure(path, params: TestbedParameters = CALIBRATED, n_modes: int = 6, *,
+                      formats=None) -> tuple[Path, ...]:
+    """Write the mode shapes of the undamped analytical model as a figure file (paper Fig. 9).
 
     Parameters
     ----------
     path : str or Path
-        Output PNG file.
+        The figure file (its suffix is replaced by each format's).
     params : TestbedParameters
     n_modes : int
         Number of modes shown (paper: the six below 110 Hz).
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
-        The file written.
+    tuple of Path
+        The files written, one per format.
     """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+
+    from ..figure_files import figure_style, save_figure
+
+    with figure_style():
+        return save_figure(_mode_shape_figure(plt, params, n_modes), path, formats)
+
+
+def _mode_shape_figure(plt, params, n_modes):
 
     f, X, Y, W, z, model = mode_shapes(params, n_modes)
     names = classify_modes(W, z)
@@ -102,7 +113,7 @@ def mode_shape_figure(path, params: TestbedParameters = CALIBRATED, n_modes: int
         e = model.nodes["E"]
         ax.scatter([100 * xy[e, 1]], [100 * xy[e, 0]], [100 * scale * W[i].ravel()[e]],
                    color="k", s=15, label="mirror node E" if i == 0 else None)
-        ax.set_title(f"({i + 1}) {names[i]}: {f[i]:.1f} Hz", fontsize=10)
+        ax.set_title(f"({i + 1}) {names[i]}: {f[i]:.1f} Hz")
         ax.set_xlabel("y (cm)")
         ax.set_ylabel("x (cm)")
         ax.set_zlabel("w (scaled, cm)")
@@ -111,8 +122,4 @@ def mode_shape_figure(path, params: TestbedParameters = CALIBRATED, n_modes: int
     fig.legend(loc="lower center", ncol=3)
     fig.suptitle("Mode shapes of the undamped analytical model (cf. paper Fig. 9)")
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig

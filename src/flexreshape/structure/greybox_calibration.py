@@ -103,8 +103,8 @@ def calibrate_greybox(G_exp: UncertainSystem, *, truth=None, epsilon: float = 0.
                       prior_scale: float = 0.02, zeta_min: float = 0.01,
                       continuation=(16.0, 8.0, 4.0, 2.0), n_samples: int = 4,
                       max_rounds: int = 2, basis_params: TestbedParameters = CALIBRATED,
-                      out_dir=None, sensitivity: bool = True, sensitivity_omega_rad_s=None,
-                      axis_check: bool = False, seed: int = 0,
+                      out_dir=None, figure_formats=None, sensitivity: bool = True,
+                      sensitivity_omega_rad_s=None, axis_check: bool = False, seed: int = 0,
                       progress: Callable[[str], None] | None = None) -> GreyboxResult:
     """Grey-box calibration of the pipeline: MAP form of eq. (21), its certificate, Figs. 7b and 8.
 
@@ -147,8 +147,10 @@ def calibrate_greybox(G_exp: UncertainSystem, *, truth=None, epsilon: float = 0.
     basis_params : TestbedParameters
         Nominal model (prior centre, start).
     out_dir : str or Path, optional
-        Directory for ``fig7b_sensitivity.png`` and ``fig8_greybox.png`` (names of the report
-        catalog); nothing is written if None.
+        Directory for ``fig7b_sensitivity`` and ``fig8_greybox`` (names of the report catalog),
+        one file per format of ``figure_formats``; nothing is written if None.
+    figure_formats : str, sequence of str or None
+        Formats of the figures (:func:`~flexreshape.figure_files.figure_formats`; None: PNG).
     sensitivity : bool
         Also compute and draw Fig. 7b (m_L, c2, r_z at +-25 % around the calibrated values).
     sensitivity_omega_rad_s : array_like, optional
@@ -169,7 +171,7 @@ def calibrate_greybox(G_exp: UncertainSystem, *, truth=None, epsilon: float = 0.
         ``greybox_parameters`` name -> calibrated value, ``worst_case_weighted_error`` [lower,
         upper] over the eps set on the shifted line, ``rounds``, ``shift_rad_s``, prior, times;
         with a truth also ``greybox_parameter_error_percent`` name -> [before, after] (%),
-        ``toward_truth`` and ``modes``); ``figures`` name -> path.
+        ``toward_truth`` and ``modes``); ``figures`` name -> the files written (one per format).
 
     Raises
     ------
@@ -274,16 +276,17 @@ def calibrate_greybox(G_exp: UncertainSystem, *, truth=None, epsilon: float = 0.
     figures = {}
     if out_dir is not None:
         out_dir = Path(out_dir)
-        figures["fig8"] = str(write_fig8(res, G_exp, out_dir / "fig8_greybox.png",
-                                         epsilon=epsilon, seed=seed,
-                                         G_before=G_sys0))
+        figures["fig8"] = tuple(str(p) for p in write_fig8(res, G_exp, out_dir / "fig8_greybox.png",
+                                                          epsilon=epsilon, seed=seed, G_before=G_sys0,
+                                                          formats=figure_formats))
         if sensitivity:
             t3 = time.perf_counter()
             values = dict(res.after)
             bounds = [parametric_sensitivity(n, 25.0, sensitivity_omega_rad_s, values=values,
                                              basis_params=basis_params, seed=seed)
                       for n in FIG7B_PARAMETERS]
-            figures["fig7b"] = str(write_fig7b(bounds, out_dir / "fig7b_sensitivity.png"))
+            figures["fig7b"] = tuple(str(p) for p in write_fig7b(bounds, out_dir / "fig7b_sensitivity.png",
+                                                                 formats=figure_formats))
             summary["sensitivity"] = {
                 b.parameter: {"max_sampled_over_upper": float((b.samples / b.upper).max()),
                               "max_upper_over_lower": float((b.upper / b.lower).max())}

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..figure_files import figure_style, save_figure
 from .greybox_solve import GreyboxResult
 from .greybox_uncertainty import scale_uncertainty
 
@@ -23,8 +24,9 @@ def _gains(G, omega):
     return 20 * np.log10(out)
 
 
+@figure_style()
 def write_fig8(result: GreyboxResult, G_exp, path, *, epsilon: float = 0.05, n_band: int = 60,
-               f_hz=None, G_before=None, seed: int = 0) -> Path:
+               f_hz=None, G_before=None, seed: int = 0, formats=None) -> tuple[Path, ...]:
     """Fig. 8: gains u_j -> y of the calibrated G_sys against eps Delta * G_exp, with the band.
 
     Parameters
@@ -34,7 +36,7 @@ def write_fig8(result: GreyboxResult, G_exp, path, *, epsilon: float = 0.05, n_b
     G_exp : UncertainSystem
         Experimental model (1 x 2).
     path : str or Path
-        PNG file to write.
+        The figure file (its suffix is replaced by each format's).
     epsilon : float
         Uncertainty scale of the band (paper: 0.05).
     n_band : int
@@ -44,10 +46,13 @@ def write_fig8(result: GreyboxResult, G_exp, path, *, epsilon: float = 0.05, n_b
     G_before : control.StateSpace, optional
         Model before calibration (drawn dashed), e.g. the nominal G_sys.
     seed : int
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -81,23 +86,20 @@ def write_fig8(result: GreyboxResult, G_exp, path, *, epsilon: float = 0.05, n_b
         for i, fm in enumerate(modes[modes < 110]):
             ax.axvline(fm, color="0.6", lw=0.6, ls=":")
             ax.text(fm, 0.98, f"{i + 1}", transform=ax.get_xaxis_transform(), ha="center",
-                    va="top", fontsize=7)
+                    va="top", fontsize="small")
         ax.axvspan(5, 80, color="0.9", zorder=-1)
         ax.set_ylabel(f"|u{j + 1} → y| (dB rad/V)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, loc="lower left")
+        ax.legend(loc="lower left")
     axes[0].set_title("Fig. 8: calibrated analytical model vs experimental model\n"
-                      "(grey: W_e pass band 5–80 Hz; dotted: modes of G_sys below 110 Hz)", fontsize=10)
+                      "(grey: W_e pass band 5–80 Hz; dotted: modes of G_sys below 110 Hz)")
     axes[-1].set_xlabel("frequency (Hz)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, formats)
 
 
-def write_fig7b(bounds, path) -> Path:
+@figure_style()
+def write_fig7b(bounds, path, *, formats=None) -> tuple[Path, ...]:
     """Fig. 7b: mu upper bounds (solid) and sampled gains (dashed) of u2 -> y, one panel per parameter.
 
     Parameters
@@ -105,11 +107,14 @@ def write_fig7b(bounds, path) -> Path:
     bounds : sequence of SensitivityBounds
         From :func:`flexreshape.structure.sensitivity.parametric_sensitivity`.
     path : str or Path
-        PNG file.
+        The figure file (its suffix is replaced by each format's).
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -135,15 +140,11 @@ def write_fig7b(bounds, path) -> Path:
         ax.semilogx(f, 20 * np.log10(b.nominal), "k", lw=0.8, label="nominal")
         ax.semilogx(f, 20 * np.log10(b.upper), "C0", lw=1.6, label="μ upper bound")
         ax.set_ylabel(f"|u{b.channel + 1} → y| (dB rad/V)")
-        ax.set_title(f"{b.parameter} ± {b.percent:g} % (nominal {b.nominal_value:.4g})", fontsize=9)
+        ax.set_title(f"{b.parameter} ± {b.percent:g} % (nominal {b.nominal_value:.4g})")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, loc="lower left")
+        ax.legend(loc="lower left")
     axes[-1, 0].set_xlabel("frequency (Hz)")
     fig.suptitle("Fig. 7b: worst-case gain bounds for parameter variations of G_sys")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, formats)
 

@@ -108,7 +108,7 @@ class GreyboxResult:
     summary : dict
         JSON-ready numbers (filled by :func:`calibrate_greybox`).
     figures : dict
-        Figure name -> path (filled by :func:`calibrate_greybox`).
+        Figure name -> the files written, one per format (filled by :func:`calibrate_greybox`).
     """
 
     names: tuple

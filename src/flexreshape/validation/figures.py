@@ -1,9 +1,9 @@
-"""PNG writers for the validation figures of the paper: Figs. 16, 17a, 17b and 19.
+"""Writers of the validation figures of the paper (PNG, SVG or PDF): Figs. 16, 17a, 17b and 19.
 
 Gains are plotted in dB re 1 rad/V against frequency in Hz on a log axis; coherence on a linear
 axis below; ASDs in V/sqrt(Hz) on log axes with the CRMS (V) on a second axis. The figures are
-built as ``matplotlib.figure.Figure`` objects (no pyplot state, no backend switch) and written
-with the Agg renderer.
+built as ``matplotlib.figure.Figure`` objects (no pyplot state, no backend switch) in the shared
+style and written by :func:`flexreshape.figure_files.save_figure`.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from flexreshape.errors import ArgumentError
+from flexreshape.figure_files import figure_style, save_figure
 
 from .frf import ClosedLoopFRF
 from .prediction import PredictedResponse
@@ -46,9 +47,7 @@ def _colors(n):
 def _path(path):
     if not isinstance(path, (str, Path)):
         raise TypeError(f"path must be a str or Path, got {type(path).__name__}")
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    return p
+    return Path(path)
 
 
 def _band_mask(f, f_range):
@@ -63,23 +62,27 @@ def _check_range(f_range_hz):
     return lo, hi
 
 
+@figure_style()
 def figure16_closed_loop_frfs(path, measured: Mapping[float, ClosedLoopFRF],
                               predicted: Mapping[float, PredictedResponse], *,
-                              f_range_hz=(5.0, 200.0)) -> Path:
+                              f_range_hz=(5.0, 200.0), formats=None) -> tuple[Path, ...]:
     """Fig. 16: measured closed-loop FRFs r{i} -> y with coherence against the predicted band.
 
     Parameters
     ----------
     path : str or Path
-        PNG file to write.
+        The figure file (its suffix is replaced by each format's).
     measured : mapping alpha -> ClosedLoopFRF
     predicted : mapping alpha -> PredictedResponse
         Same alphas; the band is the min/max gain over the uncertain samples and the nominal.
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -119,7 +122,7 @@ def figure16_closed_loop_frfs(path, measured: Mapping[float, ClosedLoopFRF],
         ax.set_title(f"Closed loop r{{{ch + 1}}} -> y: measured vs predicted uncertain response")
         ax.set_ylabel("gain (dB re 1 rad/V)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="lower left")
+        ax.legend(loc="lower left")
         axc.set_ylabel("coherence (-)")
         axc.set_ylim(0, 1.05)
         axc.set_xlabel("frequency (Hz)")
@@ -128,12 +131,12 @@ def figure16_closed_loop_frfs(path, measured: Mapping[float, ClosedLoopFRF],
     fig.suptitle("Fig. 16 - closed-loop FRFs with coherence (dotted) against the predicted nominal (dashed) "
                  "and uncertain band (shaded)")
     fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    return p
+    return save_figure(fig, p, formats)
 
 
+@figure_style()
 def figure17a_model_comparison(path, measured: ClosedLoopFRF, predicted: Mapping[str, PredictedResponse], *,
-                               channel: int = 0, f_range_hz=(5.0, 200.0)) -> Path:
+                               channel: int = 0, f_range_hz=(5.0, 200.0), formats=None) -> tuple[Path, ...]:
     """Fig. 17a: measured r{1} -> y at one alpha against the predictions of several plant models.
 
     Parameters
@@ -146,10 +149,13 @@ def figure17a_model_comparison(path, measured: ClosedLoopFRF, predicted: Mapping
     channel : int
         Reference channel (0 is r{1}).
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -187,15 +193,15 @@ def figure17a_model_comparison(path, measured: ClosedLoopFRF, predicted: Mapping
     ax.set_title(f"Fig. 17a - closed loop r{{{channel + 1}}} -> y at alpha = {measured.alpha:+g}: "
                  "measured vs predicted by two models")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend()
     fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    return p
+    return save_figure(fig, p, formats)
 
 
+@figure_style()
 def figure17b_control_spectra(path, measured: Mapping[float, ControlSpectrum],
                               predicted: Mapping[float, ControlSpectrum], *, channel: int = 0,
-                              f_range_hz=(0.5, 1000.0)) -> Path:
+                              f_range_hz=(0.5, 1000.0), formats=None) -> tuple[Path, ...]:
     """Fig. 17b: predicted (solid) and measured (dotted) ASD and CRMS of the control signal u{1}.
 
     Parameters
@@ -206,10 +212,13 @@ def figure17b_control_spectra(path, measured: Mapping[float, ControlSpectrum],
     channel : int
         Controller output (0 is u{1}).
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -250,13 +259,14 @@ def figure17b_control_spectra(path, measured: Mapping[float, ControlSpectrum],
     ax2.set_ylabel(f"CRMS of u{{{channel + 1}}} (mV), thick lines")
     ax.set_title(f"Fig. 17b - control signal u{{{channel + 1}}}: predicted (solid) vs measured (dotted)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(loc="upper left")
     fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    return p
+    return save_figure(fig, p, formats)
 
 
-def figure19_sine_release(path, release: SineRelease, *, settling: Mapping[float, float] | None = None) -> Path:
+@figure_style()
+def figure19_sine_release(path, release: SineRelease, *, settling: Mapping[float, float] | None = None,
+                          formats=None) -> tuple[Path, ...]:
     """Fig. 19: a sine excites the first bending mode, then stops; open loop and closed loop.
 
     Parameters
@@ -265,10 +275,13 @@ def figure19_sine_release(path, release: SineRelease, *, settling: Mapping[float
     release : SineRelease
     settling : mapping alpha -> ratio, optional
         Settling-time ratios to print in the legend.
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -300,10 +313,9 @@ def figure19_sine_release(path, release: SineRelease, *, settling: Mapping[float
         ax.axvline(ts, color="tab:red", ls="--", lw=1, label="sine stops / controller on")
         ax.set_ylabel("y (urad, bias removed)")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        ax.legend(loc="upper right")
     axes[-1].set_xlabel("time (s)")
     axes[0].set_title(f"Fig. 19 - {release.f_hz:g} Hz sine on actuator {release.channel + 1} "
                       f"({1e3 * release.amplitude_v:g} mV), then free decay: open vs closed loop")
     fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    return p
+    return save_figure(fig, p, formats)

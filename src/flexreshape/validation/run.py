@@ -55,6 +55,7 @@ class ValidationRun:
         ``str(alpha)`` ("1.0", as the pipeline's ``paper`` entry), ``control_rms_v`` and the coil
         checks of ``control_rms_summary``, FRF agreement, control RMS measured vs predicted.
     figures : tuple of Path
+        The figure files written (each figure once per format; empty without ``out_dir``).
     """
 
     experiments: dict
@@ -77,7 +78,7 @@ def _finite(experiments) -> bool:
 def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule, G_exp, *, G_sys=None,
                    alphas: Sequence[float] = PAPER_ALPHAS, release_alphas: Sequence[float] = (-0.5, 1.0),
                    epsilon: float = 0.1, n_samples: int = 30, f_range_hz=(5.0, 200.0), seed: int = 0,
-                   out_dir=None, release_kwargs: dict | None = None) -> ValidationRun:
+                   out_dir=None, figure_formats=None, release_kwargs: dict | None = None) -> ValidationRun:
     """Run the closed-loop validation of paper §4.2 on the twin.
 
     Parameters
@@ -103,8 +104,10 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
     seed : int
         Seeds the disturbances and the uncertain samples.
     out_dir : str or Path, optional
-        Writes ``fig16_closed_loop_frfs.png``, ``fig17a_models.png`` (with G_sys),
-        ``fig17b_control_asd.png``, ``fig19_sine_release.png``.
+        Writes ``fig16_closed_loop_frfs``, ``fig17a_models`` (with G_sys),
+        ``fig17b_control_asd``, ``fig19_sine_release``, one file per format of ``figure_formats``.
+    figure_formats : str, sequence of str or None
+        Formats of the figures (:func:`~flexreshape.figure_files.figure_formats`; None: PNG).
     release_kwargs : dict, optional
         Passed to ``sine_release_experiment`` (f_hz, amplitude_v, quiet_s, excite_s, decay_s).
 
@@ -201,14 +204,18 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
         from . import figures as fg
 
         out = Path(out_dir)
-        figs = [fg.figure16_closed_loop_frfs(out / "fig16_closed_loop_frfs.png", frfs, preds, f_range_hz=f_range_hz)]
+        fmt = figure_formats
+        figs = [*fg.figure16_closed_loop_frfs(out / "fig16_closed_loop_frfs.png", frfs, preds, f_range_hz=f_range_hz,
+                                              formats=fmt)]
         if p_sys is not None:
-            figs.append(fg.figure17a_model_comparison(out / "fig17a_models.png", frfs[-1.0],
-                                                      {"G_exp": preds[-1.0], "G_sys": p_sys}, f_range_hz=f_range_hz))
+            figs.extend(fg.figure17a_model_comparison(out / "fig17a_models.png", frfs[-1.0],
+                                                      {"G_exp": preds[-1.0], "G_sys": p_sys}, f_range_hz=f_range_hz,
+                                                      formats=fmt))
         if spectra:
-            figs.append(fg.figure17b_control_spectra(out / "fig17b_control_asd.png",
+            figs.extend(fg.figure17b_control_spectra(out / "fig17b_control_asd.png",
                                                      {a: v[0] for a, v in spectra.items()},
-                                                     {a: v[1] for a, v in spectra.items()}))
-        figs.append(fg.figure19_sine_release(out / "fig19_sine_release.png", release, settling=ratio or None))
+                                                     {a: v[1] for a, v in spectra.items()}, formats=fmt))
+        figs.extend(fg.figure19_sine_release(out / "fig19_sine_release.png", release, settling=ratio or None,
+                                             formats=fmt))
         figures = tuple(figs)
     return ValidationRun(exps, frfs, preds, p_sys, spectra, release, (ol_fit, cl_fits), summary, figures)
