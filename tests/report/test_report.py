@@ -138,13 +138,17 @@ class _Doc:
         P().feed(text)
 
 
-def _full_run(tmp_path, **extra):
-    """A run directory with every figure the catalogue expects (empty files) and a complete summary."""
+def _full_run(tmp_path, kinds=None, **extra):
+    """A run directory with every figure the catalogue expects (empty files) and a complete summary.
+
+    ``kinds``: stem -> the formats its files are written in (default PNG only)."""
     from flexreshape.pipeline import Stage
 
     d = tmp_path / "figures"
     d.mkdir(exist_ok=True)
-    names = [f"{stem}.png" for f in PAPER_FIGURES for stem in f.files] + ["fig99_extra.png"]
+    kinds = kinds or {}
+    names = [f"{stem}.{k}" for stem in [s for f in PAPER_FIGURES for s in f.files] + ["fig99_extra"]
+             for k in kinds.get(stem, ("png",))]
     for n in names:
         (d / n).write_bytes(b"")
     summary = {"flexreshape_version": "0", "stages": {"design": "done", "validate": "done"},
@@ -173,6 +177,35 @@ def test_report_is_navigable_every_image_exists_and_opens_full_size_every_anchor
     # the table of contents: the verdict, the stages and each of the paper's figures
     assert {"verdict", "stages", "figures"} | {f"fig-{f.label}" for f in PAPER_FIGURES} <= set(internal)
     assert "max-width:100%" in text.replace(" ", "")
+
+
+def test_each_figure_is_shown_once_in_a_format_a_browser_shows_and_links_every_other_file(tmp_path):
+    stems = [s for f in PAPER_FIGURES for s in f.files] + ["fig99_extra"]
+    kinds = {s: ("png", "svg", "pdf") for s in stems}
+    kinds.update({"fig11_reference": ("svg",), "fig12_controller": ("svg", "pdf"),
+                  "fig99_extra": ("pdf", "png"),
+                  "fig19_sine_release": ("pdf",)})  # a PDF alone (its PNG deleted): a link, no image
+    text = _full_run(tmp_path, kinds=kinds)
+    doc = _Doc(text)
+    shown = {src.split("/")[-1] for src, _ in doc.imgs}
+    expected = {f"{s}.png" if "png" in kinds[s] else f"{s}.svg" for s in stems if s != "fig19_sine_release"}
+    assert len(doc.imgs) == len(shown) and shown == expected
+    fig_links = {h for h in doc.hrefs if h.startswith("figures/")}
+    on_disk = {f"figures/{p.name}" for p in (tmp_path / "figures").iterdir()}
+    assert fig_links == on_disk  # every file linked, and every link names a file that exists
+    sec = _figure_sections(text)
+    assert 'href="figures/fig19_sine_release.pdf"' in sec["19"] and "<img" not in sec["19"]
+    assert re.search(r'also as <a href="figures/fig12_controller.pdf">PDF</a>', sec["12"])
+    assert "also as" not in sec["11"]
+
+
+def test_a_run_asked_for_pdf_only_says_the_page_shows_its_pngs(tmp_path):
+    settings = {"design": {"quick": False, "figure_formats": ["pdf"]}, "validate": {"quick": False}}
+    text = _full_run(tmp_path, kinds={s: ("pdf", "png") for f in PAPER_FIGURES for s in f.files},
+                     settings=settings)
+    assert "asked for as PDF" in text and "wrote a PNG of each beside it" in text
+    (tmp_path / "both").mkdir()
+    assert "asked for as" not in _full_run(tmp_path / "both", settings={"d": {"figure_formats": ["png", "pdf"]}})
 
 
 def test_report_names_no_development_tracker_and_links_the_summary_instead_of_dumping_it(tmp_path):
