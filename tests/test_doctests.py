@@ -15,12 +15,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 # module -> why its prompts are not run
-SKIP = {
-    # The module docstring sketches the identification chain on a `recordings` variable it never
-    # defines, and calls experimental_model/multiplicative_weights without importing them; only
-    # its first line carries `# doctest: +SKIP`. docs/tutorial-identification.md runs the chain.
-    "flexreshape.ident": "prompts use an undefined `recordings` (sketch, not an example)",
-}
+SKIP: dict[str, str] = {}
 
 
 def modules_with_prompts() -> list[str]:

@@ -167,6 +167,7 @@ def identify_recordings(ctx: Context, recs) -> dict:
     ``ctx.write_dir``; returns the stage result (``"mode": "quick"`` in its summary when a
     recording's ``meta`` says it is a short one of ``flexreshape twin --quick``).
     """
+    from .figure_files import as_strings
     from .ident import (
         additive_weights,
         experimental_model,
@@ -175,7 +176,6 @@ def identify_recordings(ctx: Context, recs) -> dict:
         multiplicative_weights,
         sensor_bias,
     )
-    from .figure_files import as_strings
     from .ident.figures import write_figures
     from .uncertain import save_uncertain
 
