@@ -21,7 +21,7 @@ from pathlib import Path
 from .errors import ArgumentError
 
 __all__ = ["FIGURE_FORMATS", "DEFAULT_FIGURE_FORMATS", "SHOWN_FORMATS", "figure_formats", "run_formats",
-           "figure_style", "save_figure", "as_strings"]
+           "figure_style", "legend_below", "save_figure", "as_strings"]
 
 #: The formats a figure can be written in.
 FIGURE_FORMATS = ("png", "svg", "pdf")
@@ -111,6 +111,23 @@ def figure_style():
 
     with matplotlib.rc_context(_STYLE):
         yield
+
+
+def legend_below(fig, axes, *, ncol: int | None = None):
+    """One legend for every panel of ``fig``, below the panels: the labelled artists of ``axes``
+    (one Axes or several; a label met twice is listed once).
+
+    For multi-panel figures whose panels share their curves (one colour per alpha): a legend per
+    panel would cover the curves, at the style's sizes. ``fig`` must use the constrained layout
+    (``layout="constrained"``), which makes room for the legend. ``ncol``: columns (default up
+    to 4 entries per row).
+    """
+    seen: dict = {}
+    for ax in (axes if isinstance(axes, Iterable) else [axes]):
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(lab, h)
+    return fig.legend(list(seen.values()), list(seen), loc="outside lower center",
+                      ncol=ncol or min(len(seen), 4))
 
 
 def save_figure(fig, path, formats=None, *, dpi: float = 120) -> tuple[Path, ...]:

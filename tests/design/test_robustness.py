@@ -228,7 +228,7 @@ def test_analyze_design_summary_and_figures(loops, tmp_path):
     assert set(sens) == {b.name for b in loops["G_exp"].blocks}
     assert min(sens.values()) >= -0.5 and sum(sens.values()) >= 98.0
     assert {"fig14a", "fig14b", "fig15"} <= set(res.figures)
-    assert all(p.exists() and p.stat().st_size > 10_000 for p in res.figures.values())
+    assert all(len(ps) == 1 and ps[0].exists() and ps[0].stat().st_size > 10_000 for ps in res.figures.values())
     assert len(msgs) >= 4 * 2
 
 

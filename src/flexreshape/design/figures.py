@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..figure_files import figure_style, save_figure  # noqa: E402
+from ..figure_files import figure_style, legend_below, save_figure  # noqa: E402
 from .limits import LimitSweep, loop_sensitivity, performance_limit, sensitivity_bounds  # noqa: E402
 from .reference import ReferenceModel  # noqa: E402
 from .weights import DesignWeights  # noqa: E402
@@ -87,39 +87,41 @@ def figure11_reference(path, reference: ReferenceModel, G_yu, *, alphas=_ALPHAS,
         poles += list(reference.eigenvalues(a))
     f = _freqs(*f_range_hz, poles)
     nu = G.ninputs
-    fig, axes = plt.subplots(1, nu + 1, figsize=(5.2 * (nu + 1), 4.6))
+    fig, axes = plt.subplots(1, nu + 1, figsize=(4.6 * (nu + 1), 4.9), layout="constrained")
     cols = _colors(len(alphas))
     gG = _db(G, f)
+    tags = "abcdefgh"
     for j in range(nu):
         ax = axes[j]
         ax.semilogx(f, gG[0, j], "k--", lw=1.4, label=r"open loop $G_{yu}$")
         for a, c in zip(alphas, cols, strict=True):
             ax.semilogx(f, _db(reference.at(a), f)[0, j], color=c, lw=1.1, label=rf"$H(\alpha={a:g})$")
         ax.set_xlabel("frequency (Hz)")
-        ax.set_ylabel("gain (dB rad/V)")
-        ax.set_title(f"(a) input u{j + 1} -> y: H(alpha) vs G_yu")
+        ax.set_ylabel("gain (dB re 1 rad/V)")
+        ax.set_title(f"({tags[j]}) u{j + 1} -> y")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+    legend_below(fig, axes[0], ncol=len(alphas) + 1)
     ax = axes[-1]
     lam = np.linalg.eigvals(G.A)
     lam = lam[lam.imag >= 0]
-    ax.plot(lam.real / (2 * np.pi), lam.imag / (2 * np.pi), "kx", ms=8, label=r"$G_{yu}$ poles")
+    ax.plot(lam.real / (2 * np.pi), lam.imag / (2 * np.pi), "kx", ms=8, label=r"poles of $G_{yu}$")
     fine = np.linspace(-1, 1, 41)
     tracks = np.array([reference.eigenvalues(a) for a in fine])
     for k in range(tracks.shape[1]):
-        ax.plot(tracks[:, k].real / (2 * np.pi), tracks[:, k].imag / (2 * np.pi), color="0.7", lw=0.8)
-    for a, c in zip(alphas, cols, strict=True):
+        ax.plot(tracks[:, k].real / (2 * np.pi), tracks[:, k].imag / (2 * np.pi), color="0.7", lw=0.8,
+                label=r"path over $\alpha \in [-1, 1]$" if k == 0 else None)
+    for i, (a, c) in enumerate(zip(alphas, cols, strict=True)):
         e = reference.eigenvalues(a)
         ax.plot(e.real / (2 * np.pi), e.imag / (2 * np.pi), "o", color=c, mfc="none",
-                label=rf"$H(\alpha={a:g})$")
+                label=r"poles of $H(\alpha)$ (colours as left)" if i == 0 else None)
     ax.set_xlabel("real part (Hz)")
     ax.set_ylabel("imaginary part (Hz)")
-    ax.set_title("(b) poles of H(alpha) and G_yu (upper half-plane)")
+    ax.set_title(f"({tags[nu]}) poles, upper half-plane")
     ax.set_ylim(0, max(80.0, 1.1 * reference.f_max_hz))
     ax.set_xlim(right=0.5)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="center")
-    fig.tight_layout()
+    ax.legend(loc="upper left")
+    fig.suptitle(r"Reference model $H(\alpha)$ against the open-loop plant $G_{yu}$")
     return save_figure(fig, p, formats)
 
 
@@ -161,29 +163,28 @@ def figure12_controller(path, controller, *, alphas=_ALPHAS, f_range_hz=(1.0, 30
     poles = [q for K in Ks for q in np.linalg.eigvals(K.A)]
     f = _freqs(*f_range_hz, poles)
     nu = Ks[0].noutputs
-    fig, axes = plt.subplots(1, nu + 1, figsize=(5.2 * (nu + 1), 4.6))
+    fig, axes = plt.subplots(1, nu + 1, figsize=(4.6 * (nu + 1), 4.9), layout="constrained")
     cols = _colors(len(alphas))
+    tags = "abcdefgh"
     for j in range(nu):
         ax = axes[j]
         for a, K, c in zip(alphas, Ks, cols, strict=True):
             ax.semilogx(f, _db(K, f)[j, 0], color=c, lw=1.1, label=rf"$K(\alpha={a:g})$")
         ax.set_xlabel("frequency (Hz)")
-        ax.set_ylabel("gain (dB V/rad)")
-        ax.set_title(f"(a) controller gain y_k -> u_k{j + 1} over alpha")
+        ax.set_ylabel("gain (dB re 1 V/rad)")
+        ax.set_title(f"({tags[j]}) y_k -> u_k{j + 1}")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+    legend_below(fig, axes[0], ncol=len(alphas))
     ax = axes[-1]
-    for a, K, c in zip(alphas, Ks, cols, strict=True):
+    for K, c in zip(Ks, cols, strict=True):
         lam = np.linalg.eigvals(K.A)
         lam = lam[lam.imag >= 0]
-        ax.plot(lam.real / (2 * np.pi), lam.imag / (2 * np.pi), "o", color=c, mfc="none",
-                label=rf"$K(\alpha={a:g})$")
+        ax.plot(lam.real / (2 * np.pi), lam.imag / (2 * np.pi), "o", color=c, mfc="none")
     ax.set_xlabel("real part (Hz)")
     ax.set_ylabel("imaginary part (Hz)")
-    ax.set_title("(b) controller poles over alpha (upper half-plane)")
+    ax.set_title(f"({tags[nu]}) poles (colours as left), upper half-plane")
     ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
+    fig.suptitle(r"Controller $K(\alpha) = K_0 + \alpha K_1$ over the scheduling parameter")
     return save_figure(fig, p, formats)
 
 
@@ -233,7 +234,8 @@ def figure13_sensitivity(path, G_yu, reference: ReferenceModel, weights: DesignW
     poles = list(np.linalg.eigvals(G.A))
     f = _freqs(*f_range_hz, poles)
     w = 2 * np.pi * f
-    fig, axes = plt.subplots(1, len(alphas), figsize=(5.0 * len(alphas), 4.4), sharey=True)
+    fig, axes = plt.subplots(1, len(alphas), figsize=(4.6 * len(alphas), 4.9), sharey=True,
+                             layout="constrained")
     axes = np.atleast_1d(axes)
     for ax, a, tag in zip(axes, alphas, "abcdefg", strict=False):
         b = sensitivity_bounds(G, reference.at(a), weights, w, gamma=gamma, warn=False)
@@ -253,11 +255,11 @@ def figure13_sensitivity(path, G_yu, reference: ReferenceModel, weights: DesignW
             ax.semilogx(f[b.conflict], up[b.conflict], "r.", ms=2, label="conflict (lower > upper)")
         ax.set_ylim(bottom, top)
         ax.set_xlabel("frequency (Hz)")
-        ax.set_title(f"({tag}) alpha = {a:g}: |S| vs bounds at gamma = {gamma:.3g}")
+        ax.set_title(rf"({tag}) $\alpha$ = {a:g}")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("|S| (dB)")
-    axes[0].legend(loc="lower left")
-    fig.tight_layout()
+    axes[0].set_ylabel(r"$|S(\alpha)|$ (dB)")
+    legend_below(fig, axes)
+    fig.suptitle(rf"Sensitivity $|S(\alpha)|$ against the bounds of eqs. (33) and (35) at $\gamma$ = {gamma:.3g}")
     return save_figure(fig, p, formats)
 
 
@@ -315,7 +317,7 @@ def figure13_performance_limit(path, G_exp, reference: ReferenceModel, weights: 
     ax.set_ylabel(r"$\sigma_{max}$ of the weighted closed loop (-)")
     ax.set_title("(a) limit of performance (any controller) vs achieved")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(ncol=2, loc="lower left")
+    ax.legend(ncol=2, loc="lower center")
     bx.plot(sweep.alphas, sweep.limit, "o-", color="tab:red", ms=3,
             label="limit of performance (no LTI controller below)")
     bx.plot(sweep.alphas, sweep.achieved, "s-", color="tab:blue", ms=3,

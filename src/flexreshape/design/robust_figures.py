@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 
-from ..figure_files import figure_style, save_figure  # noqa: E402
+from ..figure_files import figure_style, legend_below, save_figure  # noqa: E402
 
 __all__ = ["figure14a_mu_surface", "figure14b_mu_subsets", "figure15_worst_case",
            "figure18_virtual_sensing", "write_robust_figures"]
@@ -77,7 +77,7 @@ def figure14b_mu_subsets(path, stability: dict, *, formats=None) -> tuple[Path, 
     tuple of Path
         The files written, one per format.
     """
-    fig, ax = plt.subplots(figsize=(8, 4.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.5, 6.2), layout="constrained")
     for name, s in stability.items():
         f = s.omega / (2 * np.pi)
         col = _COLOURS.get(name, None)
@@ -96,7 +96,7 @@ def figure14b_mu_subsets(path, stability: dict, *, formats=None) -> tuple[Path, 
     ax.set_ylabel(r"$\max_\alpha \mu_\Delta(M(\alpha, j\omega))$ (-)")
     ax.set_title(r"Robust stability: $\mu$ bounds per uncertainty subset (max over $\alpha$)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(ncol=2)
+    legend_below(fig, ax, ncol=2)
     return save_figure(fig, path, formats)
 
 
@@ -120,36 +120,38 @@ def figure15_worst_case(path, performance: dict, *, formats=None) -> tuple[Path,
         The files written, one per format.
     """
     channels = [c for c in ("p", "u1") if any(k[0] == c for k in performance)]
-    fig, axes = plt.subplots(1, max(1, len(channels)), figsize=(12, 4.6), layout="constrained",
+    fig, axes = plt.subplots(1, max(1, len(channels)), figsize=(12, 5.4), layout="constrained",
                              squeeze=False)
     units = {"p": ("rad", r"$[d_r\{1\}\ d_n]^T \to p$ (model tracking error)"),
              "u1": ("V", r"$[d_r\{1\}\ d_n]^T \to u\{1\}$ (control effort)")}
-    for ax, ch in zip(axes[0], channels, strict=False):
+    for tag, ax, ch in zip("abcd", axes[0], channels, strict=False):
         items = sorted((k[1], v) for k, v in performance.items() if k[0] == ch)
         p0 = items[0][1]
         f0 = p0.omega / (2 * np.pi)
         ax.plot(f0, np.max(p0.nominal, axis=0) * p0.unweight, "k--", lw=1.0, label="nominal")
-        ax.plot(f0, p0.unweight, "r:", lw=1.2,
-                label=r"requirement $|w_p|$" if ch == "p" else r"requirement $|w_u|$")
+        ax.plot(f0, p0.unweight, "r:", lw=1.2, label=r"requirement $|w_p|$ (a), $|w_u|$ (b)")
+        peaks = []
         for i, (e, p) in enumerate(items):
             f = p.omega / (2 * np.pi)
             # alphas whose loop a verified perturbation of size <= epsilon destabilises have an
             # unbounded gain; the curves are the max over the robustly stable ones
             stable = np.isfinite(p.peak_upper)
             if not np.any(stable):
-                label = rf"$\epsilon$ = {e:g}: not robustly stable at any $\alpha$ (gain unbounded)"
-                ax.plot([], [], "-", color=f"C{i}", label=label)
+                peaks.append(rf"$\epsilon$ = {e:g}: unbounded")
+                ax.plot([], [], "-", color=f"C{i}",
+                        label=rf"$\epsilon$ = {e:g}: not robustly stable at any $\alpha$ (gain unbounded)")
                 continue
-            n_st = int(stable.sum())
-            label = (rf"$\epsilon$ = {e:g}: upper bound, {n_st}/{stable.size} robustly stable $\alpha$ "
-                     f"(peak weighted {np.max(p.peak_upper[stable]):.3g})")
+            peaks.append(rf"$\epsilon$ = {e:g}: {np.max(p.peak_upper[stable]):.3g} "
+                         f"({int(stable.sum())}/{stable.size} $\\alpha$)")
+            label = rf"$\epsilon$ = {e:g}: upper bound"
             if p.curve_omega.size:
                 # tight single-frequency bounds at the worst alpha, unweighted by interpolation
                 fc = p.curve_omega / (2 * np.pi)
                 uw = np.interp(p.curve_omega, p.omega, p.unweight)
                 ax.plot(fc, p.curve_upper * uw, "-", color=f"C{i}", lw=1.2, marker=".", ms=3,
                         label=label)
-                ax.plot(fc, p.curve_lower * uw, "--", color=f"C{i}", lw=0.8, label="lower bound")
+                ax.plot(fc, p.curve_lower * uw, "--", color=f"C{i}", lw=0.8,
+                        label=rf"$\epsilon$ = {e:g}: lower bound")
             else:
                 # certified everywhere, tight only near each alpha's peak (elsewhere the first
                 # test level of the bisection); the verified lower bounds show the shape
@@ -165,9 +167,10 @@ def figure15_worst_case(path, performance: dict, *, formats=None) -> tuple[Path,
         ax.set_yscale("log")
         ax.set_xlabel("frequency (Hz)")
         ax.set_ylabel(f"worst-case gain ({units[ch][0]} per unit input ASD)")
-        ax.set_title(units[ch][1])
+        # the weighted peaks (1 is the requirement) over the robustly stable alphas
+        ax.set_title(f"({tag}) {units[ch][1]}\npeak weighted: " + ", ".join(peaks))
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+    legend_below(fig, axes[0], ncol=3)
     fig.suptitle(r"Worst-case gains over $\alpha$ for scaled uncertainty sets $\epsilon\Delta$")
     return save_figure(fig, path, formats)
 
@@ -189,7 +192,7 @@ def figure18_virtual_sensing(path, sensing, *, formats=None) -> tuple[Path, ...]
         The files written, one per format.
     """
     f = sensing.omega / (2 * np.pi)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), layout="constrained", sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.0), layout="constrained", sharey=True)
     for j, ax in enumerate(axes):
         ax.plot(f, sensing.asd_open[:, j], "k-", lw=1.3, label="open loop")
         for k, a in enumerate(sensing.alphas):
@@ -197,9 +200,9 @@ def figure18_virtual_sensing(path, sensing, *, formats=None) -> tuple[Path, ...]
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("frequency (Hz)")
-        ax.set_title(f"proof mass {j + 1}: stroke z{j + 1} relative to its casing")
+        ax.set_title(f"({'ab'[j]}) proof mass {j + 1}: stroke z{j + 1} relative to its casing")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+    legend_below(fig, axes[0], ncol=len(sensing.alphas) + 1)
     axes[0].set_ylabel(r"ASD of $z_i$ (m/$\sqrt{Hz}$) for unit-ASD $d_r$")
     fig.suptitle(r"Virtual sensing with $G_{sys}$: $d_r \to [z_1\ z_2]$ in the Fig. 10 loop")
     return save_figure(fig, path, formats)

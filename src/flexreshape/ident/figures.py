@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from flexreshape.errors import ArgumentError
-from flexreshape.figure_files import figure_style, save_figure
+from flexreshape.figure_files import figure_style, legend_below, save_figure
 
 from .excitation import Phase  # noqa: E402
 from .io import Recording  # noqa: E402
@@ -158,8 +158,8 @@ def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: s
         The files written, one per format.
     """
     n_u = len(frfs_per_channel)
-    fig, axes = plt.subplots(2, n_u, sharex=True, figsize=(6 * n_u, 6), gridspec_kw={"height_ratios": [3, 1]},
-                             squeeze=False)
+    fig, axes = plt.subplots(2, n_u, sharex=True, figsize=(6 * n_u, 7), gridspec_kw={"height_ratios": [3, 1]},
+                             squeeze=False, layout="constrained")
     for j, est in enumerate(frfs_per_channel):
         f = est[0].f_hz
         sel = (f >= band_hz[0]) & (f <= band_hz[1])
@@ -173,7 +173,6 @@ def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: s
         ax.loglog(fm, np.abs(frequency_response(model, 2 * np.pi * fm)[:, 0, j]), "k", lw=1.2, label="model G_yu")
         ax.set_ylabel(f"gain [{unit}]")
         ax.set_title(f"(%s) u{{{j + 1}}} -> y" % "abcdefgh"[j])
-        ax.legend()
         ax.grid(True, which="both", alpha=0.3)
         cmin = np.min([e.coherence[sel] for e in est], axis=0)
         axc.semilogx(f[sel], cmin, lw=0.5, color="C3")
@@ -181,8 +180,8 @@ def plot_frf_fit(frfs_per_channel, model, path, *, band_hz=(1.0, 300.0), unit: s
         axc.set_ylabel("min coherence [-]")
         axc.set_xlabel("frequency [Hz]")
         axc.grid(True, which="both", alpha=0.3)
+    legend_below(fig, axes[0, 0], ncol=5)
     fig.suptitle("Estimated FRFs, fitted model and minimum coherence over the experiments")
-    fig.tight_layout()
     return save_figure(fig, path, formats)
 
 

@@ -114,9 +114,13 @@ def _mode_shape_figure(plt, params, n_modes):
         ax.scatter([100 * xy[e, 1]], [100 * xy[e, 0]], [100 * scale * W[i].ravel()[e]],
                    color="k", s=15, label="mirror node E" if i == 0 else None)
         ax.set_title(f"({i + 1}) {names[i]}: {f[i]:.1f} Hz")
-        ax.set_xlabel("y (cm)")
-        ax.set_ylabel("x (cm)")
-        ax.set_zlabel("w (scaled, cm)")
+        ax.set_xlabel("y (cm)", labelpad=8)
+        ax.set_ylabel("x (cm)", labelpad=12)
+        # the deflection is scaled to a 3 cm peak for display: its numbers would mean nothing
+        ax.set_zlabel("w (scaled)", labelpad=-8)
+        ax.set_zticklabels([])
+        half = round(100 * float(np.abs(X).max()))
+        ax.set_yticks([-half, half] if half else [0])
         ax.set_box_aspect((7, 1.5, 2))
         ax.view_init(elev=22, azim=-60)
     fig.legend(loc="lower center", ncol=3)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..figure_files import figure_style, save_figure
+from ..figure_files import figure_style, legend_below, save_figure
 from .greybox_solve import GreyboxResult
 from .greybox_uncertainty import scale_uncertainty
 
@@ -75,7 +75,7 @@ def write_fig8(result: GreyboxResult, G_exp, path, *, epsilon: float = 0.05, n_b
     g_before = None if G_before is None else _gains(G_before, w)
     lam = np.linalg.eigvals(np.asarray(result.G_sys.A))
     modes = np.sort(np.abs(lam[lam.imag > 0])) / (2 * np.pi)
-    fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(8.5, 8), sharex=True, layout="constrained")
     for j, ax in enumerate(axes):
         ax.fill_between(f, band[:, j].min(0), band[:, j].max(0), color="C1", alpha=0.3,
                         label=rf"$\epsilon\Delta\star G_{{exp}}$, $\epsilon$ = {epsilon:g} ({n_band} samples)")
@@ -88,13 +88,12 @@ def write_fig8(result: GreyboxResult, G_exp, path, *, epsilon: float = 0.05, n_b
             ax.text(fm, 0.98, f"{i + 1}", transform=ax.get_xaxis_transform(), ha="center",
                     va="top", fontsize="small")
         ax.axvspan(5, 80, color="0.9", zorder=-1)
-        ax.set_ylabel(f"|u{j + 1} → y| (dB rad/V)")
+        ax.set_ylabel(f"|u{j + 1} → y| (dB re 1 rad/V)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="lower left")
+    legend_below(fig, axes[0], ncol=2)
     axes[0].set_title("Fig. 8: calibrated analytical model vs experimental model\n"
                       "(grey: W_e pass band 5–80 Hz; dotted: modes of G_sys below 110 Hz)")
     axes[-1].set_xlabel("frequency (Hz)")
-    fig.tight_layout()
     return save_figure(fig, path, formats)
 
 
@@ -130,8 +129,8 @@ def write_fig7b(bounds, path, *, formats=None) -> tuple[Path, ...]:
     bounds = list(bounds)
     if not bounds:
         raise ValueError("write_fig7b: bounds must hold at least one SensitivityBounds")
-    fig, axes = plt.subplots(len(bounds), 1, figsize=(8, 2.8 * len(bounds)), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(len(bounds), 1, figsize=(8.5, 1.0 + 2.8 * len(bounds)), sharex=True,
+                             squeeze=False, layout="constrained")
     for ax, b in zip(axes[:, 0], bounds, strict=True):
         f = b.omega_rad_s / (2 * np.pi)
         for i, s in enumerate(b.samples):
@@ -139,12 +138,11 @@ def write_fig7b(bounds, path, *, formats=None) -> tuple[Path, ...]:
                         label="sampled values" if i == 0 else None)
         ax.semilogx(f, 20 * np.log10(b.nominal), "k", lw=0.8, label="nominal")
         ax.semilogx(f, 20 * np.log10(b.upper), "C0", lw=1.6, label="μ upper bound")
-        ax.set_ylabel(f"|u{b.channel + 1} → y| (dB rad/V)")
+        ax.set_ylabel(f"|u{b.channel + 1} → y| (dB re 1 rad/V)")
         ax.set_title(f"{b.parameter} ± {b.percent:g} % (nominal {b.nominal_value:.4g})")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="lower left")
     axes[-1, 0].set_xlabel("frequency (Hz)")
+    legend_below(fig, axes[0, 0], ncol=3)
     fig.suptitle("Fig. 7b: worst-case gain bounds for parameter variations of G_sys")
-    fig.tight_layout()
     return save_figure(fig, path, formats)
 

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from flexreshape.errors import ArgumentError
-from flexreshape.figure_files import figure_style, save_figure
+from flexreshape.figure_files import figure_style, legend_below, save_figure
 
 from .frf import ClosedLoopFRF
 from .prediction import PredictedResponse
@@ -102,7 +102,7 @@ def figure16_closed_loop_frfs(path, measured: Mapping[float, ClosedLoopFRF],
     for a in alphas:
         if not isinstance(measured[a], ClosedLoopFRF) or not isinstance(predicted[a], PredictedResponse):
             raise TypeError("measured values must be ClosedLoopFRF and predicted PredictedResponse")
-    fig = Figure(figsize=(13, 7.5))
+    fig = Figure(figsize=(13, 8.2), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     cols = _colors(len(alphas))
     for ch in (0, 1):
@@ -119,18 +119,17 @@ def figure16_closed_loop_frfs(path, measured: Mapping[float, ClosedLoopFRF],
         ax.fill_between([], [], [], color="grey", alpha=0.3, label=f"predicted band, |Delta| <= {pr.epsilon:g}")
         ax.plot([], [], "--", color="grey", lw=0.8, label="predicted nominal")
         ax.set_ylim(*_db_limits([measured[a].frf[_band_mask(measured[a].f_hz, (lo, hi)), ch] for a in alphas]))
-        ax.set_title(f"Closed loop r{{{ch + 1}}} -> y: measured vs predicted uncertain response")
+        ax.set_title(f"({'ab'[ch]}) closed loop r{{{ch + 1}}} -> y")
         ax.set_ylabel("gain (dB re 1 rad/V)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="lower left")
         axc.set_ylabel("coherence (-)")
         axc.set_ylim(0, 1.05)
         axc.set_xlabel("frequency (Hz)")
         axc.grid(True, which="both", alpha=0.3)
         axc.set_xlim(lo, hi)
-    fig.suptitle("Fig. 16 - closed-loop FRFs with coherence (dotted) against the predicted nominal (dashed) "
-                 "and uncertain band (shaded)")
-    fig.tight_layout()
+    legend_below(fig, axes[0, 0], ncol=4)
+    fig.suptitle("Fig. 16 - measured closed-loop FRFs with coherence (dotted) against the predicted nominal "
+                 "(dashed) and uncertain band (shaded)")
     return save_figure(fig, p, formats)
 
 
@@ -174,7 +173,7 @@ def figure17a_model_comparison(path, measured: ClosedLoopFRF, predicted: Mapping
         raise ArgumentError("predicted is empty")
     if channel not in (0, 1):
         raise ArgumentError(f"channel must be 0 or 1, got {channel!r}")
-    fig = Figure(figsize=(9, 5.5))
+    fig = Figure(figsize=(9, 6.5), layout="constrained")
     ax = fig.subplots()
     mm = _band_mask(measured.f_hz, (lo, hi))
     ax.semilogx(measured.f_hz[mm], _db(measured.frf[mm, channel]), "k", lw=1.0, label="measured (twin)")
@@ -193,8 +192,7 @@ def figure17a_model_comparison(path, measured: ClosedLoopFRF, predicted: Mapping
     ax.set_title(f"Fig. 17a - closed loop r{{{channel + 1}}} -> y at alpha = {measured.alpha:+g}: "
                  "measured vs predicted by two models")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
+    legend_below(fig, ax, ncol=1)
     return save_figure(fig, p, formats)
 
 
@@ -236,7 +234,7 @@ def figure17b_control_spectra(path, measured: Mapping[float, ControlSpectrum],
     if channel not in (0, 1):
         raise ArgumentError(f"channel must be 0 or 1, got {channel!r}")
     alphas = sorted(measured)
-    fig = Figure(figsize=(9, 5.5))
+    fig = Figure(figsize=(9, 6.5), layout="constrained")
     ax = fig.subplots()
     ax2 = ax.twinx()
     for a, c in zip(alphas, _colors(len(alphas)), strict=True):
@@ -259,8 +257,7 @@ def figure17b_control_spectra(path, measured: Mapping[float, ControlSpectrum],
     ax2.set_ylabel(f"CRMS of u{{{channel + 1}}} (mV), thick lines")
     ax.set_title(f"Fig. 17b - control signal u{{{channel + 1}}}: predicted (solid) vs measured (dotted)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="upper left")
-    fig.tight_layout()
+    legend_below(fig, ax, ncol=3)
     return save_figure(fig, p, formats)
 
 
