@@ -34,6 +34,7 @@ MODULES = [
     "flexreshape.design.recipe",
     "flexreshape.runtime",
     "flexreshape.validation",
+    "flexreshape.figure_files",
     "flexreshape.errors",
 ]
 
@@ -87,6 +88,9 @@ CONSTANTS = {
     "SCHEMA": "Table -> key -> check of every key a file of this kind must hold.",
     "FAULT_CODES": "Fault name -> the number the exported C step returns.",
     "PAPER_ALPHAS": "The scheduling values of the paper's closed-loop experiments (-1, -0.5, 0, 0.5, 1).",
+    "FIGURE_FORMATS": "The formats a figure can be written in: png, svg, pdf.",
+    "DEFAULT_FIGURE_FORMATS": "The formats of a run that names none: png.",
+    "SHOWN_FORMATS": "The formats a browser shows in an `<img>` (report.html embeds one): png, svg.",
 }
 
 

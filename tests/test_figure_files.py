@@ -50,6 +50,12 @@ def check_pdf(path):
     assert data.startswith(b"%PDF-") and data.rstrip().endswith(b"%%EOF") and len(data) > 1000
 
 
+def test_the_pdf_embeds_truetype_fonts_not_type_3(tmp_path):
+    (p,) = save_figure(_figure(), tmp_path / "f.pdf")
+    data = p.read_bytes()
+    assert b"/FontFile2" in data and b"/Type3" not in data
+
+
 CHECK = {"png": check_png, "svg": check_svg, "pdf": check_pdf}
 
 
