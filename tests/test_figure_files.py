@@ -116,3 +116,21 @@ def test_the_style_sets_readable_sizes_while_the_figure_is_built():
 def test_a_path_that_is_not_a_path_is_refused():
     with pytest.raises(TypeError, match="path"):
         save_figure(_figure(), 3)
+
+
+def test_a_real_stage_writes_its_figure_in_the_run_formats_and_records_them(tmp_path):
+    # the twin stage (seconds): Fig. 9 as SVG and PDF, no PNG (the report shows the SVG)
+    from flexreshape.pipeline import default_config, read_record, run_one
+    from flexreshape.stages import default_stages
+
+    twin = next(s for s in default_stages() if s.name == "twin")
+    cfg = default_config(quick=True, figure_formats="svg,pdf")
+    summary = run_one(tmp_path, twin, cfg, log=lambda m: None)
+    names = sorted(p.name for p in (tmp_path / "figures").iterdir())
+    assert names == ["fig09_mode_shapes.pdf", "fig09_mode_shapes.svg"]
+    check_svg(tmp_path / "figures" / names[1])
+    check_pdf(tmp_path / "figures" / names[0])
+    rec, _ = read_record(tmp_path, "twin")
+    assert rec["config"]["figure_formats"] == ["svg", "pdf"]
+    assert summary["outputs"]["twin"] == [f"figures/{n}" for n in names]
+    assert 'src="figures/fig09_mode_shapes.svg"' in (tmp_path / "report.html").read_text()
