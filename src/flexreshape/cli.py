@@ -390,7 +390,8 @@ def _format(p):
                    "comma list such as png,pdf (one file per format). A run asked for pdf only also "
                    "gets a png of each figure, which report.html shows, with the pdf linked beside "
                    "it. The formats are a setting of the stages that write figures: another --format "
-                   "on an existing run directory reruns them (and the stages after them)")
+                   "on an existing run directory (no --format is png) reruns them and the stages "
+                   "after them, and their files in the old formats go")
 
 
 def _debug(p):
