@@ -136,3 +136,31 @@ def test_the_browser_check_sees_a_broken_image_a_dangling_link_and_an_overflow(t
     assert r["overflow"] > 0
     with pytest.raises(AssertionError, match="did not load"):
         _assert_navigable(r)
+
+
+def test_svg_figures_load_in_chromium_and_their_pdf_is_linked(tmp_path):
+    # a run asked for --format svg,pdf: the report embeds the SVGs (an <img> shows them)
+    from matplotlib.figure import Figure
+
+    from flexreshape.figure_files import figure_style, save_figure
+
+    run = tmp_path / "run"
+    stems = [stem for f in PAPER_FIGURES for stem in f.files][:4]
+    names = []
+    for stem in stems:
+        with figure_style():
+            fig = Figure(figsize=(9, 4))
+            ax = fig.subplots()
+            ax.plot([1, 2, 3], [3, 1, 2], label="a line")
+            ax.set_xlabel("frequency (Hz)")
+            ax.legend()
+            names += [p.name for p in save_figure(fig, run / "figures" / f"{stem}.png", "svg,pdf")]
+    summary = {"flexreshape_version": "0", "stages": {"design": "done"}, "runtime_s": {"design": 1.0},
+               "paper": PAPER, "outputs": {"design": [f"figures/{n}" for n in names]},
+               "settings": {"design": {"quick": False, "figure_formats": ["svg", "pdf"]}}}
+    report = write_report(Context(run, {}), summary, [Stage("design", lambda ctx: {})])
+    r = _browser_check(report, tmp_path)
+    _assert_navigable(r, n_images=len(stems))
+    assert all(i["src"].endswith(".svg") and i["natural"] > 0 for i in r["images"])
+    text = report.read_text()
+    assert all(f'href="figures/{s}.pdf"' in text for s in stems)
