@@ -10,7 +10,7 @@ the structured LPV controller K(alpha), limits of performance, discretisation an
 - :func:`discretise_design`, :func:`write_design_controller` (eq. 24, controller.json);
 - :func:`analyze_design` -> :class:`RobustAnalysis` (§4.1: mu per alpha and uncertainty subset,
   worst-case performance, virtual sensing; Figs. 14, 15, 18);
-- :mod:`flexreshape.design.figures` (Figs. 11-13 as PNG), :func:`write_design_artifacts` (the
+- :mod:`flexreshape.design.figures` (Figs. 11-13 as PNG, SVG or PDF), :func:`write_design_artifacts` (the
   design stage's figures, controller.json and summary numbers).
 """
 

@@ -29,8 +29,10 @@ class PaperFigure:
     paper_result : str
         What the paper reports about it (numbers where it prints them).
     files : tuple of str
-        Expected stems of our PNGs in ``figures/`` (without ``.png``); empty for diagrams. The
-        report also matches any ``fig<label>_*.png`` (label with or without a leading zero).
+        Expected stems of our figure files in ``figures/`` (without the suffix: each stem is a
+        ``.png``, ``.svg`` and/or ``.pdf`` file, the run's ``--format``); empty for diagrams. The
+        report also matches any ``fig<label>_*`` stem (label with or without a leading zero), shows
+        its PNG (else its SVG) and links its other files.
     summary_keys : tuple of str
         ``summary.json`` keys whose values belong beside the figure.
     diagram : str
