@@ -1,9 +1,9 @@
-"""PNG writers for the validation figures of the paper: Figs. 16, 17a, 17b and 19.
+"""Writers of the validation figures of the paper (PNG, SVG or PDF): Figs. 16, 17a, 17b and 19.
 
 Gains are plotted in dB re 1 rad/V against frequency in Hz on a log axis; coherence on a linear
 axis below; ASDs in V/sqrt(Hz) on log axes with the CRMS (V) on a second axis. The figures are
-built as ``matplotlib.figure.Figure`` objects (no pyplot state, no backend switch) and written
-with the Agg renderer.
+built as ``matplotlib.figure.Figure`` objects (no pyplot state, no backend switch) in the shared
+style and written by :func:`flexreshape.figure_files.save_figure`.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from flexreshape.errors import ArgumentError
+from flexreshape.figure_files import figure_style, legend_below, save_figure
 
 from .frf import ClosedLoopFRF
 from .prediction import PredictedResponse
@@ -46,9 +47,7 @@ def _colors(n):
 def _path(path):
     if not isinstance(path, (str, Path)):
         raise TypeError(f"path must be a str or Path, got {type(path).__name__}")
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    return p
+    return Path(path)
 
 
 def _band_mask(f, f_range):
@@ -63,23 +62,27 @@ def _check_range(f_range_hz):
     return lo, hi
 
 
+@figure_style()
 def figure16_closed_loop_frfs(path, measured: Mapping[float, ClosedLoopFRF],
                               predicted: Mapping[float, PredictedResponse], *,
-                              f_range_hz=(5.0, 200.0)) -> Path:
+                              f_range_hz=(5.0, 200.0), formats=None) -> tuple[Path, ...]:
     """Fig. 16: measured closed-loop FRFs r{i} -> y with coherence against the predicted band.
 
     Parameters
     ----------
     path : str or Path
-        PNG file to write.
+        The figure file (its suffix is replaced by each format's).
     measured : mapping alpha -> ClosedLoopFRF
     predicted : mapping alpha -> PredictedResponse
         Same alphas; the band is the min/max gain over the uncertain samples and the nominal.
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -99,7 +102,7 @@ def figure16_closed_loop_frfs(path, measured: Mapping[float, ClosedLoopFRF],
     for a in alphas:
         if not isinstance(measured[a], ClosedLoopFRF) or not isinstance(predicted[a], PredictedResponse):
             raise TypeError("measured values must be ClosedLoopFRF and predicted PredictedResponse")
-    fig = Figure(figsize=(13, 7.5))
+    fig = Figure(figsize=(13, 8.2), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     cols = _colors(len(alphas))
     for ch in (0, 1):
@@ -116,24 +119,23 @@ def figure16_closed_loop_frfs(path, measured: Mapping[float, ClosedLoopFRF],
         ax.fill_between([], [], [], color="grey", alpha=0.3, label=f"predicted band, |Delta| <= {pr.epsilon:g}")
         ax.plot([], [], "--", color="grey", lw=0.8, label="predicted nominal")
         ax.set_ylim(*_db_limits([measured[a].frf[_band_mask(measured[a].f_hz, (lo, hi)), ch] for a in alphas]))
-        ax.set_title(f"Closed loop r{{{ch + 1}}} -> y: measured vs predicted uncertain response")
+        ax.set_title(f"({'ab'[ch]}) closed loop r{{{ch + 1}}} -> y")
         ax.set_ylabel("gain (dB re 1 rad/V)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="lower left")
         axc.set_ylabel("coherence (-)")
         axc.set_ylim(0, 1.05)
         axc.set_xlabel("frequency (Hz)")
         axc.grid(True, which="both", alpha=0.3)
         axc.set_xlim(lo, hi)
-    fig.suptitle("Fig. 16 - closed-loop FRFs with coherence (dotted) against the predicted nominal (dashed) "
-                 "and uncertain band (shaded)")
-    fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    return p
+    legend_below(fig, axes[0, 0], ncol=4)
+    fig.suptitle("Fig. 16 - measured closed-loop FRFs with coherence (dotted) against the predicted nominal "
+                 "(dashed) and uncertain band (shaded)")
+    return save_figure(fig, p, formats)
 
 
+@figure_style()
 def figure17a_model_comparison(path, measured: ClosedLoopFRF, predicted: Mapping[str, PredictedResponse], *,
-                               channel: int = 0, f_range_hz=(5.0, 200.0)) -> Path:
+                               channel: int = 0, f_range_hz=(5.0, 200.0), formats=None) -> tuple[Path, ...]:
     """Fig. 17a: measured r{1} -> y at one alpha against the predictions of several plant models.
 
     Parameters
@@ -146,10 +148,13 @@ def figure17a_model_comparison(path, measured: ClosedLoopFRF, predicted: Mapping
     channel : int
         Reference channel (0 is r{1}).
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -168,7 +173,7 @@ def figure17a_model_comparison(path, measured: ClosedLoopFRF, predicted: Mapping
         raise ArgumentError("predicted is empty")
     if channel not in (0, 1):
         raise ArgumentError(f"channel must be 0 or 1, got {channel!r}")
-    fig = Figure(figsize=(9, 5.5))
+    fig = Figure(figsize=(9, 6.5), layout="constrained")
     ax = fig.subplots()
     mm = _band_mask(measured.f_hz, (lo, hi))
     ax.semilogx(measured.f_hz[mm], _db(measured.frf[mm, channel]), "k", lw=1.0, label="measured (twin)")
@@ -187,15 +192,14 @@ def figure17a_model_comparison(path, measured: ClosedLoopFRF, predicted: Mapping
     ax.set_title(f"Fig. 17a - closed loop r{{{channel + 1}}} -> y at alpha = {measured.alpha:+g}: "
                  "measured vs predicted by two models")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    return p
+    legend_below(fig, ax, ncol=1)
+    return save_figure(fig, p, formats)
 
 
+@figure_style()
 def figure17b_control_spectra(path, measured: Mapping[float, ControlSpectrum],
                               predicted: Mapping[float, ControlSpectrum], *, channel: int = 0,
-                              f_range_hz=(0.5, 1000.0)) -> Path:
+                              f_range_hz=(0.5, 1000.0), formats=None) -> tuple[Path, ...]:
     """Fig. 17b: predicted (solid) and measured (dotted) ASD and CRMS of the control signal u{1}.
 
     Parameters
@@ -206,10 +210,13 @@ def figure17b_control_spectra(path, measured: Mapping[float, ControlSpectrum],
     channel : int
         Controller output (0 is u{1}).
     f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -227,7 +234,7 @@ def figure17b_control_spectra(path, measured: Mapping[float, ControlSpectrum],
     if channel not in (0, 1):
         raise ArgumentError(f"channel must be 0 or 1, got {channel!r}")
     alphas = sorted(measured)
-    fig = Figure(figsize=(9, 5.5))
+    fig = Figure(figsize=(9, 6.5), layout="constrained")
     ax = fig.subplots()
     ax2 = ax.twinx()
     for a, c in zip(alphas, _colors(len(alphas)), strict=True):
@@ -250,13 +257,13 @@ def figure17b_control_spectra(path, measured: Mapping[float, ControlSpectrum],
     ax2.set_ylabel(f"CRMS of u{{{channel + 1}}} (mV), thick lines")
     ax.set_title(f"Fig. 17b - control signal u{{{channel + 1}}}: predicted (solid) vs measured (dotted)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    return p
+    legend_below(fig, ax, ncol=3)
+    return save_figure(fig, p, formats)
 
 
-def figure19_sine_release(path, release: SineRelease, *, settling: Mapping[float, float] | None = None) -> Path:
+@figure_style()
+def figure19_sine_release(path, release: SineRelease, *, settling: Mapping[float, float] | None = None,
+                          formats=None) -> tuple[Path, ...]:
     """Fig. 19: a sine excites the first bending mode, then stops; open loop and closed loop.
 
     Parameters
@@ -265,10 +272,13 @@ def figure19_sine_release(path, release: SineRelease, *, settling: Mapping[float
     release : SineRelease
     settling : mapping alpha -> ratio, optional
         Settling-time ratios to print in the legend.
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
 
     Returns
     -------
-    Path
+    tuple of Path
+        The files written, one per format.
 
     Raises
     ------
@@ -300,10 +310,9 @@ def figure19_sine_release(path, release: SineRelease, *, settling: Mapping[float
         ax.axvline(ts, color="tab:red", ls="--", lw=1, label="sine stops / controller on")
         ax.set_ylabel("y (urad, bias removed)")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        ax.legend(loc="upper right")
     axes[-1].set_xlabel("time (s)")
     axes[0].set_title(f"Fig. 19 - {release.f_hz:g} Hz sine on actuator {release.channel + 1} "
                       f"({1e3 * release.amplitude_v:g} mV), then free decay: open vs closed loop")
     fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    return p
+    return save_figure(fig, p, formats)
