@@ -15,10 +15,82 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
 
 import numpy as np
 
 from .pipeline import Context, Stage
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """The settings of the identify, greybox, analyze and validate stages that a quick run
+    (``--quick``) changes: :data:`FULL_RUN` and :data:`QUICK_RUN`, chosen by :func:`run_settings`.
+    The design stage's settings are the design recipe's (``[quick.*]`` tables for a quick run).
+
+    The quick values keep what carries the result (identification records long enough to resolve
+    the 0.05 %-damped first bending mode, a certified mu bound) and cut what does not; what each
+    cut costs and saves is measured in docs/getting-started.md, "Quick mode".
+
+    Attributes
+    ----------
+    ident_length_scale : float
+        Factor on every phase length of the paper's identification experiments (Fig. 2a; 1: the
+        paper's 2^19 noise and 2^21 excitation samples per actuator).
+    greybox_rounds : int
+        Rounds of the grey-box calibration (``calibrate_greybox``'s ``max_rounds``).
+    greybox_samples : int
+        Sampled plants per round of the grey-box calibration (its ``n_samples``).
+    analysis_alphas : int or None
+        Alphas of the mu sweep, evenly over [-1, 1]; None: the setting ``analysis_alphas``
+        (default 21).
+    subset_alphas : tuple of float or None
+        Alphas of the single-subset mu sweeps (Fig. 14b); None: ``analyze_design``'s default
+        (the grid alphas nearest -1, -0.5, 0, 0.5, 1).
+    wc_alphas : tuple of float
+        Alphas of the worst-case gains (Fig. 15).
+    epsilons : tuple of float
+        Uncertainty scalings of the worst-case gains.
+    certify : bool
+        Interval certificates of the mu upper bound between the frequency points
+        (``mu_fully_certified``); without, the bound holds at the frequency points only.
+    mu_frequencies : tuple of int or None
+        ``(n_log, n_per_mode)`` of the mu sweep's frequency grid (``analysis_frequencies``);
+        None: ``analyze_design``'s default grid.
+    validation_length_scale : float
+        Factor on the phase lengths of the closed-loop experiments (one schedule experiment per
+        alpha, paper §4.2).
+    validation_samples : int
+        Sampled plants of the predicted closed-loop FRF bands (Figs. 16, 17).
+    """
+
+    ident_length_scale: float
+    greybox_rounds: int
+    greybox_samples: int
+    analysis_alphas: int | None
+    subset_alphas: tuple | None
+    wc_alphas: tuple
+    epsilons: tuple
+    certify: bool
+    mu_frequencies: tuple | None
+    validation_length_scale: float
+    validation_samples: int
+
+
+#: The full run's settings.
+FULL_RUN = RunSettings(ident_length_scale=1.0, greybox_rounds=2, greybox_samples=4, analysis_alphas=None,
+                       subset_alphas=None, wc_alphas=(-1.0, 1.0), epsilons=(0.5, 1.0), certify=True,
+                       mu_frequencies=None, validation_length_scale=1 / 2, validation_samples=30)
+
+#: The quick run's settings (``--quick``).
+QUICK_RUN = RunSettings(ident_length_scale=1 / 16, greybox_rounds=1, greybox_samples=2, analysis_alphas=3,
+                        subset_alphas=(-1.0, 0.0, 1.0), wc_alphas=(1.0,), epsilons=(1.0,), certify=False,
+                        mu_frequencies=None, validation_length_scale=1 / 16, validation_samples=10)
+
+
+def run_settings(ctx: Context) -> RunSettings:
+    """:data:`QUICK_RUN` when the run's setting ``quick`` is set, else :data:`FULL_RUN`."""
+    return QUICK_RUN if ctx.config["quick"] else FULL_RUN
 
 
 def structure_of(ctx: Context):
@@ -117,7 +189,7 @@ def twin_identification_recordings(ctx: Context, *, chunked: bool = True, keep=N
 
     tb = twin_of(ctx)
     seed = ctx.config["seed"]
-    scale = 1 / 16 if ctx.config["quick"] else 1.0
+    scale = run_settings(ctx).ident_length_scale
     sched = paper_schedule(_ident_rms_v(ctx), length_scale=scale, rng=seed)
     recs = []
     label = "open-loop experiments"
@@ -132,7 +204,7 @@ def twin_identification_recordings(ctx: Context, *, chunked: bool = True, keep=N
                            meta={"experiment": i + 1, "kind": "identification"})
         recs.append(replace(rec.as_identification(source=f"recordings/{name}" if chunked else name),
                             meta={"experiment": i + 1, "kind": "identification", "seed": seed,
-                                  "structure": tb.structure.name, "quick": bool(ctx.config["quick"])}))
+                                  "structure": tb.structure.name, "quick": scale < 1}))
         if keep is not None:
             keep(recs[-1])
         ctx.progress(i + 1, len(sched.u), label)
@@ -242,11 +314,11 @@ def greybox_stage(ctx: Context) -> dict:
 
     tb = twin_of(ctx)
     G_exp = load_uncertain(ctx.input("models", "G_exp.npz"))
-    quick = ctx.config["quick"]
+    rs = run_settings(ctx)
     res = calibrate_greybox(G_exp, truth=tb.truth, basis_params=tb.nominal, epsilon=0.05,
                             out_dir=ctx.write_dir / "figures",
-                            seed=ctx.config["seed"], max_rounds=1 if quick else 2,
-                            n_samples=2 if quick else 4, progress=_relay(ctx))
+                            seed=ctx.config["seed"], max_rounds=rs.greybox_rounds,
+                            n_samples=rs.greybox_samples, progress=_relay(ctx))
     values = {k: float(v) for k, v in res.after.items()}
     ctx.path("models", "G_sys_calibrated.json").write_text(json.dumps(values, indent=1))
     summary = {k: v for k, v in res.summary.items()
@@ -388,15 +460,16 @@ def analyze_stage(ctx: Context) -> dict:
     """Robust analysis of the design (paper §4.1): mu over alpha and frequency for the whole Delta
     and each subset (Fig. 14), worst-case performance (Fig. 15), virtual sensing with G_sys (Fig. 18)."""
     from .design import analyze_design
+    from .design.robustness import analysis_frequencies, design_closed_loop
     from .structure import gsys_statespace
 
     G_exp, G_yu, ref, weights = _design_inputs(ctx)
     K = _designed_controller(ctx)
-    quick = ctx.config["quick"]
+    rs = run_settings(ctx)
     # Fig. 18 needs the proof-mass strokes: the calibrated physical model when the grey-box ran
     G_sys = gsys_statespace(_calibrated_gsys_values(ctx), outputs=("y", "z1", "z2"),
                             basis_params=structure_of(ctx).params)
-    n_alpha = 3 if quick else int(ctx.config.get("analysis_alphas", 21))
+    n_alpha = rs.analysis_alphas or int(ctx.config.get("analysis_alphas", 21))
     grid = np.linspace(-1.0, 1.0, n_alpha)
     # mu measures the distance to instability of a nominally stable loop: alphas whose nominal
     # loop is unstable are reported, not analysed
@@ -404,19 +477,24 @@ def analyze_stage(ctx: Context) -> dict:
     alphas = np.array([a for a in grid if float(a) not in unstable])
     if alphas.size == 0:
         raise ValueError(f"analyze: the nominal closed loop is unstable at every alpha of {grid.tolist()}")
-    few = np.array([-1.0, 0.0, 1.0])
+    omega = None
+    if rs.mu_frequencies is not None:
+        # the grid analyze_design builds by default, with fewer points (the loops at -1, 0, 1)
+        n_log, n_per_mode = rs.mu_frequencies
+        ends = [float(alphas[np.argmin(np.abs(alphas - a))]) for a in (-1.0, 0.0, 1.0)]
+        omega = analysis_frequencies([design_closed_loop(G_exp, ref, weights, K, a) for a in ends],
+                                     n_log=n_log, n_per_mode=n_per_mode)
     # Worst-case gains cost 35-100 s per (channel, epsilon, alpha) on these loops (docs/robustness.md):
     # the run budget allows the two ends of alpha and two uncertainty scalings
-    res = analyze_design(G_exp, ref, weights, K, G_sys=G_sys, alphas=alphas,
-                         subset_alphas=few if quick else None,
-                         wc_alphas=np.array([1.0]) if quick else np.array([-1.0, 1.0]),
-                         epsilons=(1.0,) if quick else (0.5, 1.0),
-                         certify=not quick, seed=ctx.config["seed"], out_dir=ctx.write_dir / "figures",
+    res = analyze_design(G_exp, ref, weights, K, G_sys=G_sys, alphas=alphas, omega=omega,
+                         subset_alphas=None if rs.subset_alphas is None else np.array(rs.subset_alphas),
+                         wc_alphas=np.array(rs.wc_alphas), epsilons=rs.epsilons,
+                         certify=rs.certify, seed=ctx.config["seed"], out_dir=ctx.write_dir / "figures",
                          progress=_relay(ctx))
     sm = dict(res.summary)
     summary = {k: sm[k] for k in ("mu_peak_upper", "mu_peak_lower", "stability_margin") if k in sm}
-    # True only when every alpha's upper bound is proven between the grid points too (the interval
-    # certificate); the quick mode checks the grid points only
+    # True only when every alpha's upper bound is proven between the frequency points too (the
+    # interval certificate, RunSettings.certify); without it the bound holds at the points only
     summary["mu_fully_certified"] = bool(sm.get("fully_certified", False))
     for k in ("mu_peak_alpha", "mu_peak_frequency_hz", "mu_critical_alpha", "mu_critical_frequency_hz",
               "mu_subsets", "worst_case", "mu_sensitivity"):
@@ -460,13 +538,13 @@ def validate_stage(ctx: Context) -> dict:
     Kd = TustinExactController(K_twin, dt=1.0 / tb.fs)
     # one schedule experiment per alpha keeps the five-alpha campaign within the run budget
     sched = paper_schedule(_ident_rms_v(ctx), n_experiments=1,
-                           length_scale=1 / 16 if ctx.config["quick"] else 1 / 2,
+                           length_scale=run_settings(ctx).validation_length_scale,
                            rng=ctx.config["seed"] + 1000)
     G_sys = uncertain_gsys(values=_calibrated_gsys_values(ctx), basis_params=tb.nominal)
     ctx.log(f"    closed-loop experiments on the twin at alpha = {', '.join(f'{a:g}' for a in PAPER_ALPHAS)}, "
             "a noise record and the sine release; then the predicted FRFs and spectra")
     res = run_validation(_counted(tb, ctx, len(PAPER_ALPHAS) + 4, "twin experiments"), Kd, sched, G_exp, G_sys=G_sys,
-                         n_samples=10 if ctx.config["quick"] else 30, seed=ctx.config["seed"],
+                         n_samples=run_settings(ctx).validation_samples, seed=ctx.config["seed"],
                          out_dir=ctx.write_dir / "figures")
     return {"summary": dict(res.summary), "artifacts": [str(p) for p in res.figures]}
 
