@@ -273,11 +273,11 @@ def test_a_run_shows_progress_and_ends_with_the_verdict(tmp_path, capsys, fake_c
     assert main(["reproduce", "--quick", "--out", str(tmp_path / "run")]) == 0
     out = capsys.readouterr().out
     lines = out.splitlines()
-    assert "quick run (--quick)" in lines[0] and "not comparable with the paper's" in lines[0]
+    assert "quick run (--quick)" in lines[0] and "not all comparable with the paper's" in lines[0]
     # percentage and time left of the counted steps (here a log line: stdout is not a terminal)
     assert any("gen: chunks: 100% (3/3)" in ln and "left" in ln for ln in lines), out
     assert "Quantity" in out and "Criterion" in out  # the verdict table
-    assert lines[-1].startswith("Verdict: ") and "Quick run (short records): not comparable" in lines[-1]
+    assert lines[-1].startswith("Verdict: ") and "Quick run: the notes say which numbers are not comparable" in lines[-1]
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["mode"] == "quick"
 
 

@@ -39,7 +39,7 @@ def test_twin_writes_three_recordings_in_the_documented_format(twin_files):
 
 def test_twin_files_hold_the_samples_the_identify_stage_uses(twin_files, tmp_path):
     ctx = pipeline.Context(tmp_path / "run", pipeline.default_config(quick=True, seed=3), log=lambda m: None)
-    _, recs = stages.twin_identification_recordings(ctx)
+    _, recs = stages.twin_identification_recordings(ctx, length_scale=stages.SHORT_RECORDS)
     for k, rec in enumerate(recs, 1):
         f = load_recording(twin_files / f"identification_{k}.npz")
         np.testing.assert_array_equal(f.u, rec.u)
@@ -63,7 +63,7 @@ def test_identify_reads_the_twin_files_and_directories_as_they_are(twin_files, t
     assert [s[0] for s in seen[0]] == files and all(s[2][1] == 1 and s[3] == 2000.0 for s in seen[0])
     # a twin's chunked recording directory is a recording too
     ctx = pipeline.Context(tmp_path / "tw", pipeline.default_config(quick=True, seed=3), log=lambda m: None)
-    stages.twin_identification_recordings(ctx)
+    stages.twin_identification_recordings(ctx, length_scale=stages.SHORT_RECORDS)
     dirs = sorted(str(p) for p in (tmp_path / "tw" / "recordings").iterdir())
     assert main(["identify", *dirs, "--out", str(tmp_path / "run2")]) == 0
     assert [s[1:] for s in seen[1]] == [s[1:] for s in seen[0]]
@@ -104,7 +104,7 @@ def test_a_warning_is_one_line_of_the_log(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(stages, "identify_recordings", stub)
     ctx = pipeline.Context(tmp_path / "tw", pipeline.default_config(quick=True, seed=3), log=lambda m: None)
-    stages.twin_identification_recordings(ctx)
+    stages.twin_identification_recordings(ctx, length_scale=stages.SHORT_RECORDS)
     d = tmp_path / "tw" / "recordings" / "identification_1"
     (d / "complete.json").unlink()
     capsys.readouterr()

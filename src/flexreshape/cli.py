@@ -34,8 +34,8 @@ class CliError(Exception):
     """A refusal of the command line: printed as one line, exit code 1."""
 
 
-_QUICK_NOTE = ("quick run (--quick): short records and fewer iterations; its numbers are not comparable "
-               "with the paper's")
+_QUICK_NOTE = ("quick run (--quick): the paper's identification records, a shorter design, analysis and "
+               "validation; its numbers are not all comparable with the paper's")
 
 
 class _Handler(logging.Handler):
@@ -170,7 +170,7 @@ def _twin(args) -> int:
     files ``DIR/identification_<k>.npz`` (u: coil voltages u1, u2 in V; y: angle in rad; fs_hz)."""
     from .ident import save_recording
     from .pipeline import Context
-    from .stages import twin_identification_recordings
+    from .stages import SHORT_RECORDS, twin_identification_recordings
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -189,7 +189,8 @@ def _twin(args) -> int:
     ctx = Context(out, cfg, on_progress=_PROGRESS)
     _say(f"twin of {Path(cfg.get('structure') or 'the ESA plate').name} (seed {cfg['seed']}): "
                "the paper's three open-loop identification experiments (Fig. 2a)")
-    _, recs = twin_identification_recordings(ctx, chunked=False, keep=keep)
+    _, recs = twin_identification_recordings(ctx, chunked=False, keep=keep,
+                                             length_scale=SHORT_RECORDS if cfg["quick"] else 1.0)
     print(f"wrote {len(recs)} recordings ({recs[0].fs_hz:g} Hz, u1, u2 in V, y in rad) to {out}; identify "
           f"them with: flexreshape identify {out / 'identification_*.npz'} --out RUN", flush=True)
     return 0
@@ -350,7 +351,9 @@ def _common(p, *, seed=True, quick=True):
     p.add_argument("--force", action="store_true",
                    help="recompute even if the inputs, outputs and settings verify unchanged")
     if quick:
-        p.add_argument("--quick", action="store_true", help="fewer iterations / shorter records (a smoke run)")
+        p.add_argument("--quick", action="store_true",
+                       help="the quick settings: a shorter design, analysis and validation "
+                            "(docs/getting-started.md, 'Quick mode')")
     if seed:
         p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     _debug(p)

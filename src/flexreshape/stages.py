@@ -50,7 +50,8 @@ class RunSettings:
     wc_alphas : tuple of float
         Alphas of the worst-case gains (Fig. 15).
     epsilons : tuple of float
-        Uncertainty scalings of the worst-case gains.
+        Uncertainty scalings of the worst-case gains; empty: no worst-case gains (no Fig. 15, no
+        ``worst_case`` in the summary).
     certify : bool
         Interval certificates of the mu upper bound between the frequency points
         (``mu_fully_certified``); without, the bound holds at the frequency points only.
@@ -82,10 +83,19 @@ FULL_RUN = RunSettings(ident_length_scale=1.0, greybox_rounds=2, greybox_samples
                        subset_alphas=None, wc_alphas=(-1.0, 1.0), epsilons=(0.5, 1.0), certify=True,
                        mu_frequencies=None, validation_length_scale=1 / 2, validation_samples=30)
 
-#: The quick run's settings (``--quick``).
-QUICK_RUN = RunSettings(ident_length_scale=1 / 16, greybox_rounds=1, greybox_samples=2, analysis_alphas=3,
-                        subset_alphas=(-1.0, 0.0, 1.0), wc_alphas=(1.0,), epsilons=(1.0,), certify=False,
-                        mu_frequencies=None, validation_length_scale=1 / 16, validation_samples=10)
+#: The quick run's settings (``--quick``): the paper's identification records (the quick run's
+#: G_exp is the full run's), one grey-box round, the mu sweep on the five design alphas with fewer
+#: frequencies but certified between them, the single-subset sweeps at alpha = 0 only, no
+#: worst-case gains, and closed-loop records of 1/16 of the paper's length.
+QUICK_RUN = RunSettings(ident_length_scale=1.0, greybox_rounds=1, greybox_samples=2, analysis_alphas=5,
+                        subset_alphas=(0.0,), wc_alphas=(1.0,), epsilons=(), certify=True,
+                        mu_frequencies=(50, 5), validation_length_scale=1 / 16, validation_samples=10)
+
+
+#: Length scale of the short identification records of ``flexreshape twin --quick`` (a look at the
+#: recording format; too short to resolve the first bending mode, so what is identified from them
+#: is marked quick and is not comparable with the paper's numbers).
+SHORT_RECORDS = 1 / 16
 
 
 def run_settings(ctx: Context) -> RunSettings:
@@ -166,10 +176,11 @@ def _relay(ctx: Context):
     return say
 
 
-def twin_identification_recordings(ctx: Context, *, chunked: bool = True, keep=None):
+def twin_identification_recordings(ctx: Context, *, chunked: bool = True, keep=None, length_scale=None):
     """The paper's three open-loop identification experiments (Fig. 2a) on this run's twin
-    (:func:`twin_of`), with the inputs of :func:`~flexreshape.ident.paper_schedule` (1/16 of their
-    length with the setting ``quick``).
+    (:func:`twin_of`), with the inputs of :func:`~flexreshape.ident.paper_schedule`, their lengths
+    times ``length_scale`` (default :func:`run_settings`' ``ident_length_scale``; the paper's length
+    in full and quick runs alike, :data:`SHORT_RECORDS` for ``flexreshape twin --quick``).
 
     With ``chunked`` each experiment is written chunk by chunk as the recording directory
     ``recordings/identification_<k>`` (``ctx.output_dir``: inside a stage, its staging
@@ -181,7 +192,8 @@ def twin_identification_recordings(ctx: Context, *, chunked: bool = True, keep=N
     -------
     (ExcitationSchedule, list of Recording)
         The schedule and one recording per experiment, ``y`` as (n_samples, 1); ``meta`` says
-        the experiment, seed, structure and whether the records are short (``quick``).
+        the experiment, seed, structure and whether the records are shorter than the paper's
+        (``quick``).
     """
     from dataclasses import replace
 
@@ -189,7 +201,7 @@ def twin_identification_recordings(ctx: Context, *, chunked: bool = True, keep=N
 
     tb = twin_of(ctx)
     seed = ctx.config["seed"]
-    scale = run_settings(ctx).ident_length_scale
+    scale = run_settings(ctx).ident_length_scale if length_scale is None else float(length_scale)
     sched = paper_schedule(_ident_rms_v(ctx), length_scale=scale, rng=seed)
     recs = []
     label = "open-loop experiments"
@@ -485,7 +497,7 @@ def analyze_stage(ctx: Context) -> dict:
         omega = analysis_frequencies([design_closed_loop(G_exp, ref, weights, K, a) for a in ends],
                                      n_log=n_log, n_per_mode=n_per_mode)
     # Worst-case gains cost 35-100 s per (channel, epsilon, alpha) on these loops (docs/robustness.md):
-    # the run budget allows the two ends of alpha and two uncertainty scalings
+    # the full run's budget allows the two ends of alpha and two uncertainty scalings
     res = analyze_design(G_exp, ref, weights, K, G_sys=G_sys, alphas=alphas, omega=omega,
                          subset_alphas=None if rs.subset_alphas is None else np.array(rs.subset_alphas),
                          wc_alphas=np.array(rs.wc_alphas), epsilons=rs.epsilons,

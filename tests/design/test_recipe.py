@@ -18,8 +18,10 @@ BEFORE_FULL = dict(n_samples=0, starts=1, max_iter=900, step_iter=60, lower_boun
                    warm_start=True, robust_alphas=(-1.0, -0.5, 0.0, 0.5, 1.0), robust_blocks="auto",
                    robust_level=0.8, robust_rounds=3, robust_iter=150, robust_max=10,
                    robust_accept=0.95, robust_extra=2, robust_method="channels")
-BEFORE_QUICK = dict(n_samples=0, starts=1, max_iter=40, step_iter=25, lower_bound="none",
-                    lower_bound_runs=1, continuation=(0.5,))
+# the quick run: the full run's modal start with four stability alphas, 300 iterations, no
+# full-order levels and no robust phase (docs/getting-started.md, "Quick mode")
+QUICK_CUTS = dict(stability_alphas=(-0.75, -0.25, 0.25, 0.75), max_iter=300, lower_bound="none",
+                  robust_alphas=())
 
 
 def _effective(opts):
@@ -45,14 +47,10 @@ def test_esa_plate_recipe_gives_the_settings_of_the_design_stage_before_it(quick
     opts = r.design_options(quick)
     initial, damping, fallback = r.start(quick)
     assert fallback is True
-    if quick:
-        assert initial == "zero"
-        before = BEFORE_QUICK
-    else:
-        # the stage built modal_initial(ref, 6, ny, nu, damping=0.3, rng=seed)
-        assert (initial, damping, opts["order"]) == ("modal", 0.3, 6)
-        before = {**BEFORE_FULL, "initial": "modal"}
-        opts = {**opts, "initial": "modal"}
+    # the stage built modal_initial(ref, 6, ny, nu, damping=0.3, rng=seed)
+    assert (initial, damping, opts["order"]) == ("modal", 0.3, 6)
+    before = {**BEFORE_FULL, "initial": "modal", **(QUICK_CUTS if quick else {})}
+    opts = {**opts, "initial": "modal"}
     assert _effective(opts) == _effective(before)
 
 
@@ -79,7 +77,7 @@ def test_every_setting_of_the_esa_plate_recipe_has_a_comment_above_it():
 
 def test_quick_tables_override_single_keys():
     r = load_recipe()
-    assert r.values(True)["tuning"]["max_iter"] == 40 and r.values(False)["tuning"]["max_iter"] == 900
+    assert r.values(True)["tuning"]["max_iter"] == 300 and r.values(False)["tuning"]["max_iter"] == 900
     assert r.values(True)["tuning"]["starts"] == r.values(False)["tuning"]["starts"] == 1
 
 
@@ -100,7 +98,7 @@ def _write(tmp_path, edit):
      r"\[problem\] alphas must be a list of alphas in \[-1, 1\], got \[-2.0\]"),
     (lambda t: t.replace('initial = "modal"', 'initial = "random"'),
      r"\[start\] initial must be one of 'modal', 'zero'"),
-    (lambda t: t.replace("step_iter = 25", "step_iter = 0"), r"\[quick.start\] step_iter must be a value"),
+    (lambda t: t.replace("max_iter = 300", "max_iter = 0"), r"\[quick.tuning\] max_iter must be a value"),
     (lambda t: t.replace("extra = 2\n", ""), r"\[robust\] lacks extra"),
     (lambda t: t.replace('method = "channels"', 'method = "dk"'),
      r"\[robust\] method must be one of 'channels', 'worst_case'"),
@@ -117,10 +115,10 @@ def test_a_bad_recipe_is_refused_naming_the_file_and_the_key(tmp_path, edit, mes
 
 
 def test_a_user_recipe_changes_one_setting(tmp_path):
-    p = _write(tmp_path, lambda t: t.replace("max_iter = 900", "max_iter = 300"))
+    p = _write(tmp_path, lambda t: t.replace("max_iter = 900", "max_iter = 500"))
     r = load_recipe(p)
-    assert r.design_options()["max_iter"] == 300
-    assert r.design_options(True)["max_iter"] == 40
+    assert r.design_options()["max_iter"] == 500
+    assert r.design_options(True)["max_iter"] == 300
     none = load_recipe(_write(tmp_path, lambda t: t.replace("accept = 0.95", "accept = 0")))
     assert none.design_options()["robust_accept"] is None
     names = load_recipe(_write(tmp_path, lambda t: t.replace('blocks = "auto"', 'blocks = ["im1"]')))

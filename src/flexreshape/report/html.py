@@ -232,9 +232,10 @@ def _verified_figures(summary: dict) -> set[str]:
 def _quick_banner(summary: dict) -> str:
     if not is_quick(summary):
         return ""
-    return ('<div class="banner quick" id="quick"><b>Quick run.</b> This run used short records '
-            "(<code>--quick</code>): it shows that the cycle runs end to end, but its numbers are not "
-            "comparable with the paper's. Every verdict below is marked (quick).</div>")
+    return ('<div class="banner quick" id="quick"><b>Quick run.</b> This run used the quick settings '
+            "(<code>--quick</code>): the paper's identification records, a shorter design and analysis "
+            "and shorter closed-loop records. Its numbers are not all comparable with the paper's: "
+            "every verdict below is marked (quick), and its note says why where it is not.</div>")
 
 
 def _status_banner(summary: dict) -> str:
@@ -311,7 +312,7 @@ def render_report(summary: dict, stages, fig_dir: Path) -> str:
     extra = [f.name for lab, fs in files.items() if lab not in known for f in fs]
     extra_html = "".join(f'<figure><a href="{_src(n)}"><img src="{_src(n)}" alt="{html.escape(n)}">'
                          f"</a><figcaption>{html.escape(n)}</figcaption></figure>" for n in extra)
-    mode = "quick (short records)" if is_quick(summary) else "full"
+    mode = "quick (shorter design, analysis and validation)" if is_quick(summary) else "full"
     structures = sorted({str(c["structure"]) for c in (summary.get("settings") or {}).values()
                          if isinstance(c, dict) and c.get("structure")})
     runline = (f"flexreshape {html.escape(str(summary.get('flexreshape_version', '')))} &middot; run mode: "

@@ -54,7 +54,8 @@ class Verdict:
     key : str
         The summary.json key the value comes from.
     quick : bool
-        The run used short records (``--quick``): the value is not comparable with the paper's.
+        The run used the quick settings (``--quick``); ``note`` then says why the value is not
+        comparable with the paper's, where it is not.
     """
 
     quantity: str
@@ -76,7 +77,7 @@ class Verdict:
 
 
 def is_quick(summary: dict) -> bool:
-    """Whether the run used short records: ``summary["mode"] == "quick"`` or any stage's settings say quick."""
+    """Whether the run was quick: ``summary["mode"] == "quick"`` or any stage's settings say quick."""
     if summary.get("mode") == "quick":
         return True
     settings = summary.get("settings")
@@ -116,8 +117,22 @@ def _at_alpha(table, alpha: float):
     return None
 
 
+# Why a quick run's number is not comparable with the paper's (docs/getting-started.md, "Quick
+# mode"); the identification (full records) and the orders are the full run's
+_QUICK_WHY = {
+    "gamma": "quick: fewer design plants and iterations than the full run (recipe [quick.*]), "
+             "so gamma lies above the full run's",
+    "mu_peak_upper": "quick: the sweep has fewer alphas and frequencies than the full run's",
+    "settling_ratio": "quick: the release of the quick design, whose gamma is not the full run's",
+    "control_rms_v": "quick: closed-loop records 1/16 of the paper's length",
+    "coil_max_rms_v": "quick: closed-loop records 1/16 of the paper's length",
+}
+
+
 def _verdict(quantity, raw, value, shown, paper, criterion, test, *, note="", figure="", key="", quick=False):
     """A Verdict; ``raw`` present but not a number gives ``met=None`` with the raw value shown."""
+    if quick and key in _QUICK_WHY:
+        note = f"{note}; {_QUICK_WHY[key]}" if note else _QUICK_WHY[key]
     if value is None:
         shown = "not computed" if raw is None else f"not a number: {raw!r}"
         return Verdict(quantity, None, shown, paper, criterion, None, "", figure, key, quick)
@@ -217,7 +232,8 @@ def verdicts(summary: dict) -> list[Verdict]:
     list of Verdict
         In this order: gamma, mu peak upper bound, settling ratio at alpha = 1, control RMS, coil
         voltage RMS, fit NRMSE, G_exp order, controller order. Every one carries ``quick=True``
-        when the run used short records (``is_quick``).
+        when the run was quick (``is_quick``), and its note says why where the quick settings make
+        the number not comparable with the paper's.
 
     References
     ----------
@@ -250,7 +266,7 @@ def verdict_line(vs: list[Verdict]) -> str:
     if absent:
         line += "; not computed: " + "; ".join(absent)
     if any(v.quick for v in vs):
-        line += ". Quick run (short records): not comparable with the paper's numbers"
+        line += ". Quick run: the notes say which numbers are not comparable with the paper's"
     return line + "."
 
 
