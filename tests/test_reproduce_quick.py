@@ -1,19 +1,27 @@
-"""`reproduce --quick` end to end on the twin (issue 9): every summary key of design.md §3, finite.
+"""`reproduce --quick` end to end on the twin: a complete, strictly valid run directory whose
+design a user can trust.
 
 One run of the whole cycle (twin, identification, design, analysis, validation) with the quick
-settings, about a minute on an idle machine. The numbers are not compared with the paper here
-(the quick mode's records are short); the stage tests do that. This test checks that the pipeline
-delivers a complete, strictly valid run directory.
+settings (``stages.QUICK_RUN`` and the recipe's ``[quick.*]`` tables), about two minutes on an
+idle machine. Its headline numbers are held against the full run's, recorded with the commit that
+produced them in ``tests/data/full_run_reference.json``: a certified mu upper bound below 1, gamma
+within 15 % of the full run's, fit NRMSE of at least 95 %, a settling ratio of at least 30 at
+alpha = 1. The robust-stability claim is also tried with an independent method: random members
+of the uncertainty set, closed with K(alpha) at alphas off the analysis grid, must be stable.
 """
 
 import ctypes
 import json
 import math
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from flexreshape import stages
+from flexreshape.design.robustness import design_closed_loop
+from flexreshape.pipeline import Context, default_config
 from flexreshape.runtime import TustinExactController, load_controller_json
 from flexreshape.stages import reproduce
 from runtime.c_library import load_controller_library, new_state
@@ -22,6 +30,10 @@ from runtime.c_library import load_controller_library, new_state
 REQUIRED = ("modes_hz", "fit_nrmse", "gexp_order", "gamma", "gamma_per_alpha", "controller_order",
             "mu_peak_upper", "mu_peak_lower", "stability_margin", "settling_ratio", "control_rms_v",
             "runtime_s", "paper")
+
+
+REFERENCE = json.loads((Path(__file__).parent / "data" / "full_run_reference.json").read_text())
+FULL = REFERENCE["full_run"]
 
 
 def _numbers(x):
@@ -114,3 +126,48 @@ def test_quick_run_ships_a_c_controller_equal_to_its_controller_json(quick_run, 
         err = max(err, float(np.max(np.abs(np.array(ub[:]) - u))))
     assert c.fault is None
     assert err <= 1e-12
+
+
+def _summary(run):
+    return json.loads((run / "summary.json").read_text())
+
+
+def test_quick_design_has_a_certified_mu_bound_below_one(quick_run):
+    """Robust stability over the analysis grid: the upper bound is certified between the frequency
+    points (mu_fully_certified), every loop of the grid is nominally stable, and it stays stable at
+    the 41 alphas of the design stage's check."""
+    s = _summary(quick_run)
+    assert s["mu_fully_certified"] is True
+    assert s["robust_analysis"]["fully_certified"] is True
+    assert s["analysis_unstable_alphas"] == [] and s["nominally_unstable_alphas"] == []
+    assert s["mu_peak_upper"] < 1.0, s["mu_peak_upper"]
+
+
+def test_quick_gamma_is_within_15_percent_of_the_full_runs(quick_run):
+    assert _summary(quick_run)["gamma"] <= 1.15 * FULL["gamma"]
+
+
+def test_quick_identification_fits_the_records(quick_run):
+    s = _summary(quick_run)
+    assert min(s["fit_nrmse"]) >= 95.0, s["fit_nrmse"]
+
+
+def test_quick_settling_ratio_at_alpha_one(quick_run):
+    ratio = _summary(quick_run)["settling_ratio"]["1.0"]
+    assert ratio >= 30.0, ratio
+
+
+def test_quick_loops_are_stable_for_sampled_perturbations_off_the_grid(quick_run):
+    """Independent of the mu analysis: 12 random members of the uncertainty set of G_exp (real
+    parameters over their ranges, complex blocks as norm-bounded all-passes), closed with K(alpha)
+    at alphas between the analysis grid points, have every pole in the open left half-plane, as
+    a certified mu upper bound below 1 says they must (the poles also see frequencies below the
+    sweep's 1 Hz: with stability plants at +-0.25, +-0.75 only, an earlier design had a
+    controller pole near s = 0 at alpha = 0.2, docs/design.md)."""
+    ctx = Context(quick_run, default_config(quick=True), log=lambda m: None)
+    G_exp, _, ref, weights = stages._design_inputs(ctx)
+    K = stages._designed_controller(ctx)
+    rng = np.random.default_rng(11)
+    for a in (-0.9, -0.3, 0.1, 0.2, 0.35, 0.8):
+        for M in design_closed_loop(G_exp, ref, weights, K, a).sample(2, rng=rng):
+            assert np.max(np.linalg.eigvals(M.A).real) < 0, a
