@@ -150,6 +150,9 @@ def test_quick_gamma_is_within_15_percent_of_the_full_runs(quick_run):
 def test_quick_identification_fits_the_records(quick_run):
     s = _summary(quick_run)
     assert min(s["fit_nrmse"]) >= 95.0, s["fit_nrmse"]
+    # the paper's records, so the full run's G_exp (docs/getting-started.md, "Quick mode")
+    assert s["identification_samples"] == [2**19 + 2 * (2**21 + 2**16)] * 3
+    assert s["fit_nrmse"] == pytest.approx(FULL["fit_nrmse"], abs=0.01)
 
 
 def test_quick_settling_ratio_at_alpha_one(quick_run):
