@@ -279,9 +279,10 @@ def _verified_figures(summary: dict) -> set[str]:
 def _quick_banner(summary: dict) -> str:
     if not is_quick(summary):
         return ""
-    return ('<div class="banner quick" id="quick"><b>Quick run.</b> This run used short records '
-            "(<code>--quick</code>): it shows that the cycle runs end to end, but its numbers are not "
-            "comparable with the paper's. Every verdict below is marked (quick).</div>")
+    return ('<div class="banner quick" id="quick"><b>Quick run.</b> This run used the quick settings '
+            "(<code>--quick</code>): the paper's identification records, a shorter design and analysis "
+            "and shorter closed-loop records. Its numbers are not all comparable with the paper's: "
+            "every verdict below is marked (quick), and its note says why where it is not.</div>")
 
 
 def _status_banner(summary: dict) -> str:
@@ -357,7 +358,7 @@ def render_report(summary: dict, stages, fig_dir: Path) -> str:
     files = figure_files(Path(fig_dir), only=only)
     known = {f.label for f in PAPER_FIGURES}
     extra_html = "".join(_img(f, only) for lab, fs in files.items() if lab not in known for f in fs)
-    mode = "quick (short records)" if is_quick(summary) else "full"
+    mode = "quick (shorter design, analysis and validation)" if is_quick(summary) else "full"
     structures = sorted({str(c["structure"]) for c in (summary.get("settings") or {}).values()
                          if isinstance(c, dict) and c.get("structure")})
     runline = (f"flexreshape {html.escape(str(summary.get('flexreshape_version', '')))} &middot; run mode: "
