@@ -388,6 +388,7 @@ def analyze_stage(ctx: Context) -> dict:
     """Robust analysis of the design (paper §4.1): mu over alpha and frequency for the whole Delta
     and each subset (Fig. 14), worst-case performance (Fig. 15), virtual sensing with G_sys (Fig. 18)."""
     from .design import analyze_design
+    from .parallel import local_pool
     from .structure import gsys_statespace
 
     G_exp, G_yu, ref, weights = _design_inputs(ctx)
@@ -407,12 +408,15 @@ def analyze_stage(ctx: Context) -> dict:
     few = np.array([-1.0, 0.0, 1.0])
     # Worst-case gains cost 35-100 s per (channel, epsilon, alpha) on these loops (docs/robustness.md):
     # the run budget allows the two ends of alpha and two uncertainty scalings
-    res = analyze_design(G_exp, ref, weights, K, G_sys=G_sys, alphas=alphas,
-                         subset_alphas=few if quick else None,
-                         wc_alphas=np.array([1.0]) if quick else np.array([-1.0, 1.0]),
-                         epsilons=(1.0,) if quick else (0.5, 1.0),
-                         certify=not quick, seed=ctx.config["seed"], out_dir=ctx.write_dir / "figures",
-                         progress=_relay(ctx))
+    # the independent analyses run on every usable core (FLEXRESHAPE_WORKERS); the results do not
+    # depend on how many
+    with local_pool() as pool:
+        res = analyze_design(G_exp, ref, weights, K, G_sys=G_sys, alphas=alphas,
+                             subset_alphas=few if quick else None,
+                             wc_alphas=np.array([1.0]) if quick else np.array([-1.0, 1.0]),
+                             epsilons=(1.0,) if quick else (0.5, 1.0),
+                             certify=not quick, seed=ctx.config["seed"],
+                             out_dir=ctx.write_dir / "figures", progress=_relay(ctx), executor=pool)
     sm = dict(res.summary)
     summary = {k: sm[k] for k in ("mu_peak_upper", "mu_peak_lower", "stability_margin") if k in sm}
     # True only when every alpha's upper bound is proven between the grid points too (the interval

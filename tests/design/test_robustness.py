@@ -284,3 +284,74 @@ def test_modal_subset_brackets_mu_of_the_hand_cut_real_channels(loops, sweep):
     assert ref.lower <= s.mu_upper[k, j] * (1 + 1e-9)
     if np.isfinite(s.mu_lower[k, j]):
         assert s.mu_lower[k, j] <= ref.upper * (1 + 1e-9)
+
+
+def _same(a, b):
+    """Field by field: arrays equal bit for bit (NaN where NaN), dicts and tuples of them too."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _same(a[k], b[k])
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            _same(x, y)
+    elif a is None or isinstance(a, (str, bool)):
+        assert a == b
+    else:
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+@pytest.fixture(scope="module")
+def pool():
+    import concurrent.futures as cf
+    import multiprocessing
+
+    with cf.ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as ex:
+        yield ex
+
+
+def test_stability_sweep_in_a_process_pool_equals_the_serial_sweep(loops, sweep, pool):
+    import dataclasses
+
+    par = stability_sweep(loops["M"], ALPHAS, loops["omega"], executor=pool)
+    assert par.keys() == sweep.keys()
+    for name, s in sweep.items():
+        for f in dataclasses.fields(s):
+            _same(getattr(s, f.name), getattr(par[name], f.name))
+
+
+def test_certified_sweep_in_a_process_pool_equals_the_serial_one_and_keeps_its_meaning(loops, pool):
+    # one alpha, the interval certificate on: same peak, same certificate, in and out of the pool
+    import dataclasses
+
+    args = (loops["M"][2:], ALPHAS[2:], loops["omega"][::3])
+    kw = {"subsets": {"combined": uncertainty_subsets(loops["M"][2])["combined"]}, "certify": True}
+    ser, par = stability_sweep(*args, **kw)["combined"], stability_sweep(*args, executor=pool, **kw)["combined"]
+    for f in dataclasses.fields(ser):
+        _same(getattr(ser, f.name), getattr(par, f.name))
+    assert ser.fully_certified.all()
+    # the certified level holds between the grid points: a dense grid's cheap bounds stay below it
+    from flexreshape.analysis import mu_bounds
+
+    M = subset_system(loops["M"][2], kw["subsets"]["combined"])
+    w = np.linspace(loops["omega"][0], loops["omega"][-1], 60)
+    dense = mu_bounds(M.lft_response(w)[:, :M.nz, :M.nw], M.blk, maxiter=40)
+    assert np.all(dense.lower <= ser.peak_upper[0] * (1 + 1e-9))
+
+
+def test_performance_sweep_and_sensitivity_in_a_process_pool_equal_the_serial_ones(loops, perf, pool):
+    import dataclasses
+
+    from flexreshape.analysis.sensitivity import margin_sensitivity
+
+    gp = generalized_plant(loops["G_exp"], loops["H"], loops["W"], alpha=0.0)
+    par = performance_sweep(loops["M"][1:2], ALPHAS[1:2], loops["omega"][::2], epsilons=(0.5,),
+                            names=(gp.input_names, gp.output_names), executor=pool)
+    assert par.keys() == perf.keys()
+    for key, p in perf.items():
+        for f in dataclasses.fields(p):
+            _same(getattr(p, f.name), getattr(par[key], f.name))
+    w = [loops["omega"][len(loops["omega"]) // 2]]
+    a, b = margin_sensitivity(loops["M"][1], w), margin_sensitivity(loops["M"][1], w, executor=pool)
+    assert a.percent == b.percent and a.mu_widened == b.mu_widened and a.mu_peak == b.mu_peak

@@ -21,6 +21,7 @@ import numpy as np
 from flexreshape.analysis.mu import MuSolver
 from flexreshape.analysis.robust import _check_omega, _unpack_usys
 from flexreshape.errors import ArgumentError
+from flexreshape.parallel import map_tasks
 from flexreshape.threads import single_threaded_blas
 
 __all__ = ["MarginSensitivity", "margin_sensitivity"]
@@ -56,7 +57,21 @@ class MarginSensitivity:
 
 
 @single_threaded_blas
-def margin_sensitivity(usys, omega, *, step: float = 0.01, seed: int = 0) -> MarginSensitivity:
+def _peak(item):
+    """Peak over the stack of the D-G upper bound with the columns of M11 scaled by ``cols``.
+
+    A cold start per problem: warm starts from the unwidened optimum were measured slower (the
+    BFGS memory of the optimum is a poor model one step away). A pure function of its item, so
+    it runs anywhere :func:`flexreshape.parallel.map_tasks` sends it.
+    """
+    st, stack, cols, seed = item
+    solver = MuSolver(st, seed=seed)
+    return float(max(solver.upper(Mk * cols[None, :], warm=False)[0] for Mk in stack))
+
+
+@single_threaded_blas
+def margin_sensitivity(usys, omega, *, step: float = 0.01, seed: int = 0,
+                       executor=None) -> MarginSensitivity:
     """Sensitivity of the robust stability margin to the range of each uncertainty block.
 
     Parameters
@@ -72,6 +87,9 @@ def margin_sensitivity(usys, omega, *, step: float = 0.01, seed: int = 0) -> Mar
         Relative widening of each block's range for the finite difference (one-sided).
     seed : int
         Seed of the mu solver.
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the per-block problems run (:func:`flexreshape.parallel.map_tasks`); the results
+        are the same for every executor.
 
     Returns
     -------
@@ -107,21 +125,18 @@ def margin_sensitivity(usys, omega, *, step: float = 0.01, seed: int = 0) -> Mar
     stack = np.asarray(usys.lft_response(w))[:, :nz, :nw]
     names = [b.name for b in getattr(usys, "blocks", ())] or [f"block{k}" for k in range(len(st.blocks))]
 
-    def peak(scale_cols):
-        # a cold start per problem: warm starts from the unwidened optimum were measured slower
-        # (the BFGS memory of the optimum is a poor model one step away)
-        solver = MuSolver(st, seed=seed)
-        return max(solver.upper(Mk * scale_cols[None, :], warm=False)[0] for Mk in stack)
-
-    mu0 = float(peak(np.ones(nw)))
-    widened, percent = {}, {}
+    scalings = [np.ones(nw)]
     w0 = 0
-    for name, b in zip(names, st.blocks, strict=True):
+    for b in st.blocks:
         # Delta maps z to w; block j's outputs w_j are the columns w0:w0 + b.rows of M11
         cols = np.ones(nw)
         cols[w0:w0 + b.rows] = 1.0 + step
         w0 += b.rows
-        mu_j = max(peak(cols), mu0)
+        scalings.append(cols)
+    mu0, *peaks = map_tasks(_peak, [(st, stack, cols, seed) for cols in scalings], executor)
+    widened, percent = {}, {}
+    for name, mu_w in zip(names, peaks, strict=True):
+        mu_j = max(mu_w, mu0)
         widened[name] = float(mu_j)
         percent[name] = float(100.0 * np.log(mu_j / mu0) / np.log1p(step)) if mu0 > 0 else 0.0
     return MarginSensitivity(percent=percent, mu_peak=float(mu0), mu_widened=widened, omega=w,

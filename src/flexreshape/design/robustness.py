@@ -27,6 +27,7 @@ import numpy as np
 from flexreshape.analysis import robust_stability, worst_case_gain
 from flexreshape.analysis.frequency_grid import analysis_grid
 from flexreshape.analysis.sensitivity import margin_sensitivity
+from flexreshape.parallel import map_tasks
 from flexreshape.uncertain import UncertainSystem
 
 from ._alpha import _check_alphas, _controller_at
@@ -275,9 +276,15 @@ class StabilitySweep:
         return (1.0 / up if up > 0 else np.inf, 1.0 / lo if lo > 0 else np.inf)
 
 
+def _stability_task(item):
+    """One (subset, alpha) of :func:`stability_sweep`: a pure function of its item, for map_tasks."""
+    usys, omega, seed, certify = item
+    return robust_stability(usys, omega, seed=seed, certify_intervals=certify)
+
+
 def stability_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, subsets: Mapping | None = None,
                     subset_alphas=None, certify: bool = False, seed: int = 0,
-                    progress: Callable | None = None) -> dict:
+                    progress: Callable | None = None, executor=None) -> dict:
     """Robust stability of ``M(alpha) * Delta`` for each uncertainty subset (paper §4.1, Fig. 14).
 
     Parameters
@@ -298,6 +305,9 @@ def stability_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, subsets:
     seed : int
         Seed of the lower-bound restarts.
     progress : callable(str), optional
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the (subset, alpha) analyses run (:func:`flexreshape.parallel.map_tasks`); each is
+        independent of the others, so the results are the same, bit for bit, for every executor.
 
     Returns
     -------
@@ -322,21 +332,23 @@ def stability_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, subsets:
     picked = (np.arange(alphas.size) if subset_alphas is None
               else _nearest(alphas, _check_alphas(subset_alphas, "stability_sweep")))
     plan = {name: (np.arange(alphas.size) if name == "combined" else picked) for name in subsets}
+    jobs = [(name, k) for name in subsets for k in plan[name]]
+    tasks = [(subset_system(loops[k], subsets[name]), omega, seed, certify) for name, k in jobs]
+
+    def report(i, rs):
+        name, k = jobs[i]
+        _progress(progress, f"robust stability [{name}] alpha = {alphas[k]:+.2f} ({i + 1}/{len(jobs)}): "
+                            f"mu in [{rs.mu_lower_peak:.4g}, {rs.mu_upper_peak:.4g}]")
+
+    results = map_tasks(_stability_task, tasks, executor, on_result=report)
     out = {}
-    total = sum(idx.size for idx in plan.values())
-    done = 0
     for name, blocks in subsets.items():
         rows = []
         idx = plan[name]
-        for a, M in zip(alphas[idx], [loops[k] for k in idx], strict=True):
-            Ms = subset_system(M, blocks)
-            rs = robust_stability(Ms, omega, seed=seed, certify_intervals=certify)
+        for rs in (r for (n, _), r in zip(jobs, results, strict=True) if n == name):
             lo = _on_grid(omega, rs.omega, rs.mu_lower).astype(float)
             lo[lo <= 0] = np.nan
             rows.append((_on_grid(omega, rs.omega, rs.mu_upper), lo, rs))
-            done += 1
-            _progress(progress, f"robust stability [{name}] alpha = {a:+.2f} ({done}/{total}): "
-                                f"mu in [{rs.mu_lower_peak:.4g}, {rs.mu_upper_peak:.4g}]")
         out[name] = StabilitySweep(
             subset=name, blocks=tuple(blocks), alphas=alphas[idx], omega=omega,
             mu_upper=np.array([r[0] for r in rows]), mu_lower=np.array([r[1] for r in rows]),
@@ -436,7 +448,7 @@ def channel_system(M: UncertainSystem, channel: str, input_names, output_names) 
 def performance_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, channels=("p", "u1"),
                       epsilons=(0.25, 0.5, 0.75, 1.0), names=None, unweight=None,
                       mu_lower=None, curve_points: int = 0, seed: int = 0,
-                      progress: Callable | None = None) -> dict:
+                      progress: Callable | None = None, executor=None) -> dict:
     """Worst-case gains of the Fig. 15 channels for scaled uncertainty sets (paper §4.1).
 
     Parameters
@@ -463,6 +475,9 @@ def performance_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, channe
         alpha of the largest peak (the curves of Fig. 15); 0 for none.
     seed : int
     progress : callable(str), optional
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the (channel, epsilon, alpha) worst-case gains run
+        (:func:`flexreshape.parallel.map_tasks`); the results are the same for every executor.
 
     Returns
     -------
@@ -488,32 +503,53 @@ def performance_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, channe
     omega = np.unique(np.asarray(omega, dtype=float).ravel())
     if names is None:
         names = (("d_r1", "d_r2", "d_n1", "u_k1", "u_k2"), ("e_p1", "e_u1", "e_u2", "y_k1"))
-    out = {}
-    total = len(channels) * len(eps) * alphas.size
-    done = 0
+    chans = {ch: [channel_system(M, ch, *names) for M in loops] for ch in channels}
+    # every (channel, epsilon, alpha) in report order; None where a destabilising perturbation of
+    # size <= epsilon is known (no sweep)
+    jobs, todo = [], []
     for ch in channels:
-        chans = [channel_system(M, ch, *names) for M in loops]
+        for e in eps:
+            for k in range(alphas.size):
+                unbounded = mu_lower is not None and e * float(mu_lower[k]) >= 1.0
+                jobs.append((ch, e, k, None if unbounded else len(todo)))
+                if not unbounded:
+                    todo.append((ch, e, k))
+    told = [0]
+
+    def report(i, wc):
+        # in report order: the unbounded cases before task i, then task i
+        while told[0] < len(jobs):
+            ch, e, k, t = jobs[told[0]]
+            if t is not None and t > i:
+                return
+            told[0] += 1
+            head = (f"worst-case gain [{ch}, epsilon = {e:g}] alpha = {alphas[k]:+.2f} "
+                    f"({told[0]}/{len(jobs)}): ")
+            if t is None:
+                _progress(progress, head + f"not robustly stable (mu >= {mu_lower[k]:.4g} > "
+                                           "1/epsilon), gain unbounded")
+            else:
+                _progress(progress, head + f"[{wc.lower:.4g}, {wc.upper:.4g}]")
+
+    results = map_tasks(_worst_case_task, [(chans[ch][k].scaled(e), omega, seed) for ch, e, k in todo],
+                        executor, on_result=report)
+    report(len(todo), None)
+    out = {}
+    for ch in channels:
         nominal = np.array([np.linalg.svd(_freqresp(C.nominal(), omega), compute_uv=False)[:, 0]
-                            for C in chans])
+                            for C in chans[ch]])
         for e in eps:
             rows = []
-            for k, (a, C) in enumerate(zip(alphas, chans, strict=True)):
-                if mu_lower is not None and e * float(mu_lower[k]) >= 1.0:
+            for k in range(alphas.size):
+                if (ch, e, k) not in todo:
                     rows.append((np.full(omega.size, np.inf), np.full(omega.size, np.nan),
                                  _UNSTABLE))
-                    done += 1
-                    _progress(progress, f"worst-case gain [{ch}, epsilon = {e:g}] alpha = {a:+.2f} "
-                                        f"({done}/{total}): not robustly stable (mu >= "
-                                        f"{mu_lower[k]:.4g} > 1/epsilon), gain unbounded")
                     continue
-                wc = worst_case_gain(C.scaled(e), omega, seed=seed)
+                wc = results[todo.index((ch, e, k))]
                 lo = _on_grid(omega, wc.omega, wc.lower_per_freq).astype(float)
                 lo[lo <= 0] = np.nan
                 rows.append((_on_grid(omega, wc.omega, wc.upper_per_freq), lo, wc))
-                done += 1
-                _progress(progress, f"worst-case gain [{ch}, epsilon = {e:g}] alpha = {a:+.2f} "
-                                    f"({done}/{total}): [{wc.lower:.4g}, {wc.upper:.4g}]")
-            curve = _curve(chans, rows, omega, e, curve_points, seed)
+            curve = _curve(chans[ch], rows, omega, e, curve_points, seed)
             out[(ch, e)] = PerformanceSweep(
                 channel=ch, epsilon=e, alphas=alphas, omega=omega,
                 upper=np.array([r[0] for r in rows]), lower=np.array([r[1] for r in rows]),
@@ -527,6 +563,12 @@ def performance_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, channe
                 curve_omega=curve[0], curve_upper=curve[1], curve_lower=curve[2],
             )
     return out
+
+
+def _worst_case_task(item):
+    """One (channel, epsilon, alpha) of :func:`performance_sweep`, for map_tasks."""
+    usys, omega, seed = item
+    return worst_case_gain(usys, omega, seed=seed)
 
 
 def _curve(chans, rows, omega, eps, n, seed):
@@ -628,7 +670,7 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
                    epsilons=(0.25, 0.5, 0.75, 1.0), wc_alphas=None, wc_omega=None,
                    subsets: Mapping | None = None, subset_alphas=None, curve_points: int = 0,
                    certify: bool = False, seed: int = 0,
-                   out_dir=None, progress: Callable | None = None) -> RobustAnalysis:
+                   out_dir=None, progress: Callable | None = None, executor=None) -> RobustAnalysis:
     """Robust analysis of ``K(alpha)`` on ``G_exp`` before deployment (paper §4.1).
 
     Parameters
@@ -670,6 +712,11 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
         Writes Figs. 14a, 14b, 15 and 18 (PNG) there.
     progress : callable(str), optional
         Called with a line per analysed loop.
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the independent pieces run (:func:`flexreshape.parallel.map_tasks`): the (subset,
+        alpha) stability analyses, the per-block margin sensitivities and the (channel, epsilon,
+        alpha) worst-case gains, e.g. ``with flexreshape.parallel.local_pool() as ex``. The
+        results are the same, bit for bit, for every executor.
 
     Returns
     -------
@@ -710,13 +757,14 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
                         f"worst-case gains on {w_wc.size}")
     stab = stability_sweep(loops, alphas, omega, subsets=subsets,
                            subset_alphas=five if subset_alphas is None else subset_alphas,
-                           certify=certify, seed=seed, progress=progress)
+                           certify=certify, seed=seed, progress=progress, executor=executor)
     # which blocks limit the margin (robstab's info.Sensitivity), at the alpha and frequency where
     # the combined lower bound peaks
     comb = stab["combined"]
     k_c = int(np.argmax(comb.peak_lower))
     k_loop = int(np.flatnonzero(np.isclose(alphas, comb.alphas[k_c]))[0])
-    sens = margin_sensitivity(loops[k_loop], [comb.critical_frequency[k_c]], seed=seed)
+    sens = margin_sensitivity(loops[k_loop], [comb.critical_frequency[k_c]], seed=seed,
+                              executor=executor)
     _progress(progress, "margin sensitivity at alpha = {:+.2f}, {:.4g} Hz: {}".format(
         comb.alphas[k_c], comb.critical_frequency[k_c] / (2 * np.pi),
         ", ".join(f"{n} {v:.0f} %" for n, v in sens.dominant(3))))
@@ -727,7 +775,7 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
     perf = performance_sweep([loops[k] for k in wc_idx], alphas[wc_idx], w_wc, epsilons=epsilons,
                              names=(gp.input_names, gp.output_names), unweight=unweight,
                              mu_lower=stab["combined"].peak_lower[wc_idx], curve_points=curve_points,
-                             seed=seed, progress=progress) if epsilons else {}
+                             seed=seed, progress=progress, executor=executor) if epsilons else {}
     sensing = None
     if G_sys is not None:
         _progress(progress, "virtual sensing (Fig. 18)")
