@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from flexreshape.analysis import mu_bounds
-from flexreshape.parallel import map_tasks
+from flexreshape.parallel import WORKERS_ENV, local_pool, map_tasks, usable_cores
 
 BLK = [[-2, 0], [-2, 0], [1, 0], [1, 0]]
 
@@ -114,3 +114,35 @@ def test_generator_seed_gives_the_same_chunks_everywhere(stack, pool):
         stack, BLK, maxiter=60, chunk_size=4, seed=np.random.default_rng(5), executor=pool
     )
     _assert_identical(a, b)
+
+
+@pytest.mark.parametrize("where", ["serial", "pool"])
+def test_on_result_sees_every_result_once_in_item_order(where, pool):
+    seen = []
+    out = map_tasks(operator.neg, range(7), None if where == "serial" else pool,
+                    on_result=lambda i, r: seen.append((i, r)))
+    assert seen == list(enumerate(out)) and out == [-k for k in range(7)]
+
+
+def test_on_result_must_be_callable():
+    with pytest.raises(TypeError, match="on_result must be callable"):
+        map_tasks(operator.neg, [1], on_result=3)
+
+
+def test_local_pool_with_one_worker_runs_here_and_with_two_gives_the_same_results(stack, serial):
+    with local_pool(1) as ex:
+        assert ex is None
+    with local_pool(2) as ex:
+        _assert_identical(mu_bounds(stack, BLK, maxiter=60, chunk_size=4, executor=ex), serial)
+
+
+def test_local_pool_refuses_a_bad_worker_count(monkeypatch):
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="n_workers must be an integer"):
+            with local_pool(bad):
+                pass
+    monkeypatch.setenv(WORKERS_ENV, "two")
+    with pytest.raises(ValueError, match=WORKERS_ENV):
+        usable_cores()
+    monkeypatch.setenv(WORKERS_ENV, "3")
+    assert usable_cores() == 3

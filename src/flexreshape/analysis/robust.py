@@ -250,7 +250,8 @@ def _certify_cover(usys, sweep, real, dt, omega, nz, nw, floor):
 
     Gaps left by the Hamiltonian test get new frequency points (their midpoints, then quarter
     points), each certified by the Hamiltonian test and by :func:`neighbourhood_radius`; a point that
-    raises the peak restarts the cover at the new level. Returns (omega, intervals (nu), full, level).
+    raises the peak raises the level, and the points in the remaining gaps are certified again at
+    the new level (what was proven at the lower level holds at the higher one). Returns (omega, intervals (nu), full, level).
     """
 
     def lipschitz(idx, gaps):
@@ -286,9 +287,26 @@ def _certify_cover(usys, sweep, real, dt, omega, nz, nw, floor):
         idx = [sweep.add(nu, Mk) for nu, Mk in zip(new_nu, Mn, strict=True)]
         omega = np.append(omega, new_w)
         if sweep.up.max() * (1 + INTERVAL_INFLATION) > beta:
-            # A new point raised the peak: everything is re-certified at the new level.
+            # A new point raised the peak. The intervals proven so far stay proven at the new level
+            # (Phi(j nu) only decreases as beta grows, Dw > 0): only the points in the gaps, the
+            # new ones among them, are certified again, at the new level.
             beta = (1 + INTERVAL_INFLATION) * max(sweep.up.max(), floor)
-            intervals = cover_all()
+            gaps = _gaps(intervals, np.inf)
+            nus = np.asarray(sweep.nu)
+            sub = np.array([i for i in range(nus.size) if any(a < nus[i] < b for a, b in gaps)],
+                           dtype=int)
+            if sub.size:
+                intervals += _cover(
+                    real,
+                    dt,
+                    omega[sub],
+                    sweep.up[sub],
+                    lambda i, s=sub: sweep.scalings(s[i]),
+                    beta,
+                    [sweep.stack[i] for i in sub],
+                    witness=(nus, sweep.stack),
+                )
+                intervals += lipschitz(sub, _gaps(intervals, np.inf))
         else:
             sub = np.array(idx)
             intervals += _cover(
