@@ -117,7 +117,10 @@ def local_pool(n_workers=None):
 
     The workers are started with ``spawn`` (a fresh interpreter each, which imports what the tasks
     need once): a forked copy of a process that runs other threads can deadlock. They inherit
-    the environment, so the BLAS thread settings of the caller's environment hold there too.
+    the environment, so the BLAS thread settings of the caller's environment hold there too. As
+    everywhere with ``spawn``, a script that uses the pool must keep its top-level work under
+    ``if __name__ == "__main__":`` (each worker imports the main script); the command line and
+    ``python -m flexreshape`` do.
 
     Parameters
     ----------

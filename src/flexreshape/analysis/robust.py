@@ -289,12 +289,11 @@ def _certify_cover(usys, sweep, real, dt, omega, nz, nw, floor):
         if sweep.up.max() * (1 + INTERVAL_INFLATION) > beta:
             # A new point raised the peak. The intervals proven so far stay proven at the new level
             # (Phi(j nu) only decreases as beta grows, Dw > 0): only the points in the gaps, the
-            # new ones among them, are certified again, at the new level.
+            # new ones among them, and the nearest point on each side of every gap (whose wider
+            # interval at the new level may close it) are certified again, at the new level.
             beta = (1 + INTERVAL_INFLATION) * max(sweep.up.max(), floor)
-            gaps = _gaps(intervals, np.inf)
+            sub = _around_gaps(np.asarray(sweep.nu), _gaps(intervals, np.inf))
             nus = np.asarray(sweep.nu)
-            sub = np.array([i for i in range(nus.size) if any(a < nus[i] < b for a, b in gaps)],
-                           dtype=int)
             if sub.size:
                 intervals += _cover(
                     real,
@@ -320,6 +319,17 @@ def _certify_cover(usys, sweep, real, dt, omega, nz, nw, floor):
                 witness=(np.asarray(sweep.nu), sweep.stack),
             )
             intervals += lipschitz(idx, _gaps(intervals, np.inf))
+
+
+def _around_gaps(nus, gaps):
+    """Indices of the points inside the gaps and of the nearest point on each side of each gap."""
+    order = np.argsort(nus)
+    srt = nus[order]
+    pick = set()
+    for a, b in gaps:
+        lo, hi = np.searchsorted(srt, a, side="left"), np.searchsorted(srt, b, side="right")
+        pick.update(order[max(lo - 1, 0):min(hi + 1, srt.size)].tolist())
+    return np.array(sorted(pick), dtype=int)
 
 
 def _gap_points(gaps, tried):
