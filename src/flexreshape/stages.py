@@ -406,8 +406,8 @@ def analyze_stage(ctx: Context) -> dict:
     if alphas.size == 0:
         raise ValueError(f"analyze: the nominal closed loop is unstable at every alpha of {grid.tolist()}")
     few = np.array([-1.0, 0.0, 1.0])
-    # Worst-case gains cost 35-100 s per (channel, epsilon, alpha) on these loops (docs/robustness.md):
-    # the run budget allows the two ends of alpha and two uncertainty scalings
+    # The eight worst-case gains (channel, epsilon, alpha) cost 52 s of CPU on these loops, 12 s the
+    # largest (docs/performance.md): the run budget allows the two ends of alpha and two scalings
     # the independent analyses run on every usable core (FLEXRESHAPE_WORKERS); the results do not
     # depend on how many
     with local_pool() as pool:
