@@ -489,6 +489,7 @@ def analyze_stage(ctx: Context) -> dict:
     and each subset (Fig. 14), worst-case performance (Fig. 15), virtual sensing with G_sys (Fig. 18)."""
     from .design import analyze_design
     from .design.robustness import analysis_frequencies, design_closed_loop
+    from .parallel import local_pool
     from .structure import gsys_statespace
 
     G_exp, G_yu, ref, weights = _design_inputs(ctx)
@@ -512,13 +513,15 @@ def analyze_stage(ctx: Context) -> dict:
         ends = [float(alphas[np.argmin(np.abs(alphas - a))]) for a in (-1.0, 0.0, 1.0)]
         omega = analysis_frequencies([design_closed_loop(G_exp, ref, weights, K, a) for a in ends],
                                      n_log=n_log, n_per_mode=n_per_mode)
-    # Worst-case gains cost 35-100 s per (channel, epsilon, alpha) on these loops (docs/robustness.md):
-    # the full run's budget allows the two ends of alpha and two uncertainty scalings
-    res = analyze_design(G_exp, ref, weights, K, G_sys=G_sys, alphas=alphas, omega=omega,
-                         subset_alphas=None if rs.subset_alphas is None else np.array(rs.subset_alphas),
-                         wc_alphas=np.array(rs.wc_alphas), epsilons=rs.epsilons,
-                         certify=rs.certify, seed=ctx.config["seed"], out_dir=ctx.write_dir / "figures",
-                         figure_formats=figure_formats_of(ctx), progress=_relay(ctx))
+    # The eight worst-case gains (channel, epsilon, alpha) of the full run cost 52 s of CPU on these
+    # loops, 12 s the largest (docs/performance.md). The independent analyses run on every usable
+    # core (FLEXRESHAPE_WORKERS); the results do not depend on how many.
+    with local_pool() as pool:
+        res = analyze_design(G_exp, ref, weights, K, G_sys=G_sys, alphas=alphas, omega=omega,
+                             subset_alphas=None if rs.subset_alphas is None else np.array(rs.subset_alphas),
+                             wc_alphas=np.array(rs.wc_alphas), epsilons=rs.epsilons,
+                             certify=rs.certify, seed=ctx.config["seed"], out_dir=ctx.write_dir / "figures",
+                             figure_formats=figure_formats_of(ctx), progress=_relay(ctx), executor=pool)
     sm = dict(res.summary)
     summary = {k: sm[k] for k in ("mu_peak_upper", "mu_peak_lower", "stability_margin") if k in sm}
     # True only when every alpha's upper bound is proven between the frequency points too (the

@@ -250,7 +250,8 @@ def _certify_cover(usys, sweep, real, dt, omega, nz, nw, floor):
 
     Gaps left by the Hamiltonian test get new frequency points (their midpoints, then quarter
     points), each certified by the Hamiltonian test and by :func:`neighbourhood_radius`; a point that
-    raises the peak restarts the cover at the new level. Returns (omega, intervals (nu), full, level).
+    raises the peak raises the level, and the points in the remaining gaps are certified again at
+    the new level (what was proven at the lower level holds at the higher one). Returns (omega, intervals (nu), full, level).
     """
 
     def lipschitz(idx, gaps):
@@ -286,9 +287,25 @@ def _certify_cover(usys, sweep, real, dt, omega, nz, nw, floor):
         idx = [sweep.add(nu, Mk) for nu, Mk in zip(new_nu, Mn, strict=True)]
         omega = np.append(omega, new_w)
         if sweep.up.max() * (1 + INTERVAL_INFLATION) > beta:
-            # A new point raised the peak: everything is re-certified at the new level.
+            # A new point raised the peak. The intervals proven so far stay proven at the new level
+            # (Phi(j nu) only decreases as beta grows, Dw > 0): only the points in the gaps, the
+            # new ones among them, and the nearest point on each side of every gap (whose wider
+            # interval at the new level may close it) are certified again, at the new level.
             beta = (1 + INTERVAL_INFLATION) * max(sweep.up.max(), floor)
-            intervals = cover_all()
+            sub = _around_gaps(np.asarray(sweep.nu), _gaps(intervals, np.inf))
+            nus = np.asarray(sweep.nu)
+            if sub.size:
+                intervals += _cover(
+                    real,
+                    dt,
+                    omega[sub],
+                    sweep.up[sub],
+                    lambda i, s=sub: sweep.scalings(s[i]),
+                    beta,
+                    [sweep.stack[i] for i in sub],
+                    witness=(nus, sweep.stack),
+                )
+                intervals += lipschitz(sub, _gaps(intervals, np.inf))
         else:
             sub = np.array(idx)
             intervals += _cover(
@@ -302,6 +319,17 @@ def _certify_cover(usys, sweep, real, dt, omega, nz, nw, floor):
                 witness=(np.asarray(sweep.nu), sweep.stack),
             )
             intervals += lipschitz(idx, _gaps(intervals, np.inf))
+
+
+def _around_gaps(nus, gaps):
+    """Indices of the points inside the gaps and of the nearest point on each side of each gap."""
+    order = np.argsort(nus)
+    srt = nus[order]
+    pick = set()
+    for a, b in gaps:
+        lo, hi = np.searchsorted(srt, a, side="left"), np.searchsorted(srt, b, side="right")
+        pick.update(order[max(lo - 1, 0):min(hi + 1, srt.size)].tolist())
+    return np.array(sorted(pick), dtype=int)
 
 
 def _gap_points(gaps, tried):
