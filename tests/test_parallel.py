@@ -146,3 +146,25 @@ def test_local_pool_refuses_a_bad_worker_count(monkeypatch):
         usable_cores()
     monkeypatch.setenv(WORKERS_ENV, "3")
     assert usable_cores() == 3
+
+
+def test_local_pool_hands_the_tasks_to_the_scheduler_named_by_the_environment(stack, serial, dask_client,
+                                                                              monkeypatch):
+    from flexreshape.parallel import SCHEDULER_ENV, local_pool
+
+    monkeypatch.setenv(SCHEDULER_ENV, dask_client.scheduler.address)
+    with local_pool() as ex:
+        assert callable(getattr(ex, "gather", None))  # a dask Client, not a local process pool
+        on_cluster = mu_bounds(stack, BLK, maxiter=60, chunk_size=4, executor=ex)
+    _assert_identical(on_cluster, serial)
+
+
+def test_the_cli_refuses_a_scheduler_that_does_not_answer_before_running_anything(tmp_path, capsys):
+    pytest.importorskip("distributed", reason="dask.distributed is not installed")
+    from flexreshape import cli
+
+    out = tmp_path / "run"
+    rc = cli.main(["analyze", "--out", str(out), "--scheduler", "tcp://127.0.0.1:9"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "--scheduler" in err and "127.0.0.1:9" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()

@@ -397,6 +397,32 @@ def _format(p):
                    "after them, and their files in the old formats go")
 
 
+def _scheduler(p):
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the independent analyses (mu sweeps over alpha and uncertainty subsets, "
+                   "margin sensitivities, worst-case gains) on the dask.distributed cluster whose "
+                   "scheduler listens at ADDRESS (e.g. tcp://10.0.0.5:8786; needs "
+                   "pip install 'flexreshape[dask]'). The results are the same, bit for bit, as on "
+                   "this machine's process pool (FLEXRESHAPE_WORKERS processes, default one per core)")
+
+
+def _use_scheduler(address: str) -> None:
+    """Check that a dask scheduler answers at ``address`` (before any stage runs) and make
+    :func:`flexreshape.parallel.local_pool` use it."""
+    from .parallel import SCHEDULER_ENV
+    from .pipeline import one_line
+
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise CliError("--scheduler needs dask.distributed: pip install 'flexreshape[dask]'") from None
+    try:
+        Client(address, timeout="15s", set_as_default=False).close()
+    except (OSError, ValueError, TypeError) as exc:
+        raise CliError(f"--scheduler: no dask scheduler answers at {address!r} ({one_line(exc)})") from None
+    os.environ[SCHEDULER_ENV] = address
+
+
 def _debug(p):
     p.add_argument("--debug", action="store_true",
                    help="print the traceback of an error or of a failed stage")
@@ -455,6 +481,7 @@ def main(argv=None) -> int:
     _recipe(rep)
     _structure(rep)
     _format(rep)
+    _scheduler(rep)
     _common(rep)
     rep.set_defaults(func=_reproduce)
 
@@ -511,6 +538,7 @@ def main(argv=None) -> int:
         "--quick).")
     _structure(ana)
     _format(ana)
+    _scheduler(ana)
     _common(ana)
     ana.set_defaults(func=_stage_command("analyze"))
 
@@ -538,6 +566,8 @@ def main(argv=None) -> int:
     _setup_logging(args)
     _PROGRESS.enabled = not args.quiet
     try:
+        if getattr(args, "scheduler", None):
+            _use_scheduler(args.scheduler)
         with warnings.catch_warnings():
             # a warning (a dead channel, an interrupted recording) is one line of the log
             warnings.showwarning = _show_warning

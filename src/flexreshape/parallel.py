@@ -17,10 +17,13 @@ from __future__ import annotations
 import os
 from contextlib import contextmanager
 
-__all__ = ["WORKERS_ENV", "local_pool", "map_tasks", "usable_cores"]
+__all__ = ["SCHEDULER_ENV", "WORKERS_ENV", "local_pool", "map_tasks", "usable_cores"]
 
 #: Environment variable: number of worker processes of :func:`local_pool` (default: usable cores).
 WORKERS_ENV = "FLEXRESHAPE_WORKERS"
+#: Environment variable: address of a dask.distributed scheduler (``tcp://host:8786``); when set,
+#: :func:`local_pool` hands the tasks to that cluster (the command line's ``--scheduler``).
+SCHEDULER_ENV = "FLEXRESHAPE_SCHEDULER"
 
 
 def map_tasks(func, items, executor=None, on_result=None):
@@ -111,7 +114,9 @@ def usable_cores() -> int:
 def local_pool(n_workers=None):
     """A ``concurrent.futures.ProcessPoolExecutor`` of ``n_workers`` processes, or None for one.
 
-    For :func:`map_tasks`: ``with local_pool() as ex: map_tasks(f, items, ex)``. With one worker
+    For :func:`map_tasks`: ``with local_pool() as ex: map_tasks(f, items, ex)``. When
+    ``FLEXRESHAPE_SCHEDULER`` names a dask.distributed scheduler, it yields a ``Client`` of that
+    cluster instead (and ``n_workers`` is the cluster's business). With one worker
     (or one usable core) the tasks run serially here, without a pool; the results are the same
     either way. On exit (also on an exception or Ctrl-C) queued tasks are cancelled.
 
@@ -132,6 +137,23 @@ def local_pool(n_workers=None):
     ValueError
         If n_workers is not an integer >= 1 (or ``FLEXRESHAPE_WORKERS`` is invalid).
     """
+    address = os.environ.get(SCHEDULER_ENV, "").strip()
+    if address:
+        try:
+            from dask.distributed import Client
+        except ImportError as exc:
+            raise ImportError(f"{SCHEDULER_ENV} (--scheduler) is set to {address!r}, but dask.distributed "
+                              "is not installed: pip install 'flexreshape[dask]'") from exc
+        try:
+            client = Client(address, timeout="30s", set_as_default=False)
+        except OSError as exc:
+            raise OSError(f"{SCHEDULER_ENV} (--scheduler): no dask scheduler answers at {address!r} "
+                          f"({exc})") from exc
+        try:
+            yield client
+        finally:
+            client.close()
+        return
     n = usable_cores() if n_workers is None else n_workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"local_pool: n_workers must be an integer >= 1, got {n_workers!r}")
