@@ -240,7 +240,7 @@ def test_bad_input_raises(loops):
         scale_uncertainty(M, -0.1)
     with pytest.raises(ValueError, match="analysis_frequencies: f_range_hz"):
         analysis_frequencies([M], (10.0, 1.0))
-    with pytest.raises(ValueError, match="stability_sweep: alphas"):
+    with pytest.raises(ValueError, match="^alphas must be a non-empty array in \\[-1, 1\\]"):
         stability_sweep([M], [2.0], loops["omega"])
     with pytest.raises(ValueError, match="stability_sweep: 1 loops for 2 alphas"):
         stability_sweep([M], [0.0, 1.0], loops["omega"])

@@ -17,8 +17,12 @@ def _controller_at(K, alpha):
                     f"control.StateSpace, got {type(K).__name__}")
 
 
-def _check_alphas(alphas, who):
-    a = np.asarray(alphas, dtype=float).ravel()
+def _check_alphas(alphas, arg: str = "alphas"):
+    """``alphas`` as a 1-D float array, or an ArgumentError naming the argument ``arg``."""
+    try:
+        a = np.asarray(alphas, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ArgumentError(f"{arg} must be numbers in [-1, 1], got {alphas!r}") from None
     if a.size == 0 or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 1):
-        raise ArgumentError(f"{who}: alphas must be a non-empty array in [-1, 1], got {alphas!r}")
+        raise ArgumentError(f"{arg} must be a non-empty array in [-1, 1], got {alphas!r}")
     return a

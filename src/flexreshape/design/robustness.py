@@ -323,14 +323,14 @@ def stability_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, subsets:
     ----------
     Paper §4.1 and Fig. 14; MATLAB ``robstab`` / ``mussv``.
     """
-    alphas = _check_alphas(alphas, "stability_sweep")
+    alphas = _check_alphas(alphas)
     loops = list(loops)
     if len(loops) != alphas.size:
         raise ValueError(f"stability_sweep: {len(loops)} loops for {alphas.size} alphas")
     omega = np.unique(np.asarray(omega, dtype=float).ravel())
     subsets = uncertainty_subsets(loops[0]) if subsets is None else dict(subsets)
     picked = (np.arange(alphas.size) if subset_alphas is None
-              else _nearest(alphas, _check_alphas(subset_alphas, "stability_sweep")))
+              else _nearest(alphas, _check_alphas(subset_alphas, "subset_alphas")))
     plan = {name: (np.arange(alphas.size) if name == "combined" else picked) for name in subsets}
     jobs = [(name, k) for name in subsets for k in plan[name]]
     tasks = [(subset_system(loops[k], subsets[name]), omega, seed, certify) for name, k in jobs]
@@ -493,7 +493,7 @@ def performance_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, channe
     ----------
     Paper §4.1, Fig. 15; main loop theorem (Zhou, Doyle, Glover 1996, Thm. 11.9); MATLAB ``wcgain``.
     """
-    alphas = _check_alphas(alphas, "performance_sweep")
+    alphas = _check_alphas(alphas)
     loops = list(loops)
     if len(loops) != alphas.size:
         raise ValueError(f"performance_sweep: {len(loops)} loops for {alphas.size} alphas")
@@ -739,7 +739,7 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
     ----------
     Paper §4.1, Figs. 14, 15, 18; eqs. (18), (26), (27).
     """
-    alphas = np.linspace(-1.0, 1.0, 21) if alphas is None else _check_alphas(alphas, "analyze_design")
+    alphas = np.linspace(-1.0, 1.0, 21) if alphas is None else _check_alphas(alphas)
     if not isinstance(G_exp, UncertainSystem) or not G_exp.blocks:
         raise TypeError(f"analyze_design: G_exp must be an UncertainSystem with blocks, "
                         f"got {type(G_exp).__name__}")
@@ -771,7 +771,7 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
     _progress(progress, "margin sensitivity at alpha = {:+.2f}, {:.4g} Hz: {}".format(
         comb.alphas[k_c], comb.critical_frequency[k_c] / (2 * np.pi),
         ", ".join(f"{n} {v:.0f} %" for n, v in sens.dominant(3))))
-    wc_idx = _nearest(alphas, five if wc_alphas is None else _check_alphas(wc_alphas, "analyze_design"))
+    wc_idx = _nearest(alphas, five if wc_alphas is None else _check_alphas(wc_alphas, "wc_alphas"))
     unweight = {"p": 1.0 / np.abs(_freqresp(weights.W_p, w_wc)[:, 0, 0]),
                 "u1": 1.0 / np.abs(_freqresp(weights.W_u, w_wc)[:, 0, 0])}
     gp = generalized_plant(G_exp, reference, weights, alpha=float(alphas[0]))

@@ -104,7 +104,7 @@ def virtual_sensing(G_sys, K, W_r, omega, alphas=(-1.0, 0.0, 1.0)) -> VirtualSen
     nu = G_sys.ninputs
     if (W_r.noutputs, W_r.ninputs) != (nu, nu):
         raise DimensionError(f"W_r must be {nu}x{nu}, got {W_r.noutputs}x{W_r.ninputs}")
-    alphas = _check_alphas(alphas, "virtual_sensing")
+    alphas = _check_alphas(alphas)
     omega = np.asarray(omega, dtype=float).ravel()
     if omega.size == 0 or not np.all(np.isfinite(omega)) or np.any(omega < 0):
         raise ArgumentError("omega must be finite non-negative frequencies (rad/s)")
