@@ -169,3 +169,52 @@ def test_certified_objective_matches_the_ab13dd_objective_value_and_gradient():
         assert f_new == pytest.approx(f_ref, rel=1e-6)
         assert np.linalg.norm(g_new - g_ref) <= 1e-3 * np.linalg.norm(g_ref)
         theta = step
+
+
+def _same(a, b):
+    return (a.value == b.value and a.index == b.index and a.frequency == b.frequency
+            and np.array_equal(a.lower, b.lower) and np.array_equal(a.frequencies, b.frequencies)
+            and a.exceeded == b.exceeded and a.fallbacks == b.fallbacks)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_level_set_worker_gives_the_serial_certified_max_bit_for_bit(seed):
+    # loops of nearly equal norms (the level moves after the first loop, in either half) and
+    # warm starts off the peaks: the worker's tests at a stale level must be made again here
+    from flexreshape.synthesis.certified import LevelSetWorker
+
+    rng = np.random.default_rng(seed)
+    systems = [_random_stable(rng, int(rng.integers(4, 11))) for _ in range(9)]
+    systems = [s * (1.0 / control.linfnorm(s, tol=1e-10)[0]) * rng.uniform(0.97, 1.0)
+               for s in systems]
+    loops = [_loop(s) for s in systems]
+    norms = [control.linfnorm(s, tol=1e-12)[0] for s in systems]
+    with LevelSetWorker() as worker:
+        for _ in range(3):
+            warm = [[10 ** rng.uniform(-1, 3)] for _ in systems]
+            ref = certified_max(loops, warm, tol=1e-8)
+            got = certified_max(loops, warm, tol=1e-8, worker=worker)
+            assert _same(got, ref)
+            assert got.value == pytest.approx(max(norms), rel=2e-8)
+            # an early stop leaves the worker's answer behind: the next evaluation drains it
+            stop = certified_max(loops, warm, tol=1e-8, bound=0.9 * max(norms), worker=worker)
+            assert _same(stop, certified_max(loops, warm, tol=1e-8, bound=0.9 * max(norms)))
+
+
+def test_hinfstruct_with_two_workers_follows_the_serial_trajectory_bit_for_bit():
+    plants = [random_plant(s, n=5) for s in range(7)]
+    kw = dict(lpv=list(np.linspace(-1.0, 1.0, 7)), starts=1, seed=0, max_iter=25, minimal=True,
+              warm_start=True)
+    ref = hinfstruct(plants, 1, 1, 2, workers=1, **kw)
+    got = hinfstruct(plants, 1, 1, 2, workers=2, **kw)
+    assert np.array_equal(got.theta, ref.theta)
+    assert np.array_equal(got.gammas, ref.gammas)
+    # and the verified gammas bound the norms (control.linfnorm, SLICOT AB13DD)
+    for P, a, g in zip(plants, kw["lpv"], got.gammas, strict=True):
+        cl = P.lft(got.controller.at(a), nu=1, ny=1)
+        assert control.linfnorm(cl, tol=1e-10)[0] <= g * (1 + 1e-7)
+
+
+def test_hinfstruct_refuses_a_bad_worker_count():
+    with pytest.raises(ValueError, match="hinfstruct: workers must be an integer >= 1"):
+        hinfstruct(random_plant(0, n=3), 1, 1, 1, workers=0)

@@ -32,6 +32,7 @@ from flexreshape.synthesis import LPVStateSpace, StructuredDesign, hinfstruct
 from flexreshape.uncertain import UncertainSystem
 
 from .plant import generalized_plant
+from .pool import default_workers, forked_map, shared
 from .synthesis import ReshapingDesign, _balanced, _worst_norm, full_order_bound, modal_initial
 from .weights import DesignWeights
 
@@ -164,6 +165,10 @@ class ReshapingProblem:
         Further keywords of :func:`~flexreshape.synthesis.hinfstruct` (``minimal``, ``verbose``).
     progress : callable(str), optional
         Receives a line per step and every 25 optimiser iterations.
+    workers : int, optional
+        Processes for the independent per-alpha analyses of the robust phases and the per-plant
+        levels (:func:`~flexreshape.design.pool.forked_map`; default: the cores this process may
+        use; 1: all in this process). The results do not depend on it.
 
     Raises
     ------
@@ -188,6 +193,7 @@ class ReshapingProblem:
     stability_effort_weight: float | None = None
     options: dict = field(default_factory=dict)
     progress: Callable[[str], None] | None = None
+    workers: int | None = None
     sample_seeds: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -401,6 +407,11 @@ class ReshapingProblem:
             return M, None
         return M, robust_stability(M, omega=analysis_frequencies([M], n_log=60, n_per_mode=7))
 
+    def _robust_stabilities(self, controller: LPVStateSpace, alphas) -> list:
+        """:meth:`_coarse_robust_stability`'s ``rs`` at each of ``alphas`` (in worker processes)."""
+        return forked_map(_robust_task, [float(a) for a in alphas],
+                          {"problem": self, "controller": controller}, self.workers)
+
     def acceptance_mu(self, controller: LPVStateSpace, alphas) -> tuple[float, float]:
         """Acceptance test of requirement R1: the largest mu upper bound over ``alphas``.
 
@@ -415,8 +426,7 @@ class ReshapingProblem:
             unstable).
         """
         worst = (-np.inf, np.nan)
-        for a in alphas:
-            _, rs = self._coarse_robust_stability(controller, a)
+        for a, rs in zip(alphas, self._robust_stabilities(controller, alphas), strict=True):
             if rs is None:
                 return np.inf, float(a)
             worst = max(worst, (float(np.max(rs.mu_upper)), float(a)))
@@ -426,20 +436,18 @@ class ReshapingProblem:
         """Real blocks of ``G_exp`` that take at least ``threshold`` % of the mu margin sensitivity
         (:func:`~flexreshape.analysis.sensitivity.margin_sensitivity`, robstab's
         ``info.Sensitivity``) at the critical frequency of some alpha, most sensitive first."""
-        from flexreshape.analysis.sensitivity import margin_sensitivity
-
         real = {b.name for b in self.G_exp.blocks if b.kind == "real"}
         names: dict = {}
-        for a in alphas:
-            M, rs = self._coarse_robust_stability(controller, a)
-            if rs is None:
+        found = forked_map(_sensitivity_task, [float(a) for a in alphas],
+                           {"problem": self, "controller": controller}, self.workers)
+        for a, got in zip(alphas, found, strict=True):
+            if got is None:
                 continue  # no margin to share out: the nominal loop itself is unstable
-            sens = margin_sensitivity(M, [rs.critical_frequency])
+            mu, w_crit, sens = got
             for n, p in sens.percent.items():
                 if n in real and p >= threshold:
                     names[n] = max(names.get(n, 0.0), p)
-            self._say(f"  alpha {float(a):+g}: mu {np.max(rs.mu_upper):.4g} at "
-                      f"{rs.critical_frequency / 2 / np.pi:.4g} Hz; limiting "
+            self._say(f"  alpha {float(a):+g}: mu {mu:.4g} at {w_crit / 2 / np.pi:.4g} Hz; limiting "
                       + ", ".join(f"{n} {p:.0f} %" for n, p in sens.dominant(3)))
         return sorted(names, key=lambda n: -names[n])
 
@@ -633,10 +641,7 @@ class ReshapingProblem:
         res, records = start, []
         for rnd in range(int(phase.rounds) + 1):
             K = res.controller
-            found = []
-            for a in r_alphas:
-                _, rs = self._coarse_robust_stability(K, a)
-                found.append((float(a), rs))
+            found = list(zip(r_alphas.tolist(), self._robust_stabilities(K, r_alphas), strict=True))
             ups = [rs.mu_upper_peak if rs is not None else np.inf for _, rs in found]
             los = [rs.mu_lower_peak if rs is not None else np.inf for _, rs in found]
             k = int(np.argmax(ups))
@@ -727,15 +732,21 @@ class ReshapingProblem:
         dp = self.plants(1.0)
         lb = np.full(self.alphas.size, np.nan)
         reported = np.full(self.alphas.size, np.nan)
-        for k, g in enumerate(dp.groups):
+        tasks = [(k, i) for k, g in enumerate(dp.groups) for i in (g[:1] if which == "nominal" else g)]
+        levels = forked_map(_level_task, [i for _, i in tasks],
+                            {"plants": dp.plants, "sizes": (dp.nmeas, dp.ncon), "runs": runs},
+                            self.workers)
+        for k in range(len(dp.groups)):
             vals = []
-            for i in (g[:1] if which == "nominal" else g):
-                try:
-                    vals.append(full_order_bound(dp.plants[i], dp.nmeas, dp.ncon, runs=runs))
-                except ValueError as exc:
+            for (kk, _), got in zip(tasks, levels, strict=True):
+                if kk != k:
+                    continue
+                if isinstance(got, str):
                     # SB10AD fails on some lightly damped plants: the level stays unknown (NaN)
                     warnings.warn(f"ReshapingProblem.full_order_levels: no full-order level at alpha = "
-                                  f"{self.alphas[k]:g}: {exc}", stacklevel=2)
+                                  f"{self.alphas[k]:g}: {got}", stacklevel=2)
+                else:
+                    vals.append(got)
             if vals:
                 lb[k] = max(v[0] for v in vals)
                 reported[k] = max(v[1] for v in vals)
@@ -763,6 +774,34 @@ class ReshapingProblem:
         dp = self.plants(1.0)
         return np.array([max(performance_limit(dp.plants[i], nmeas=dp.nmeas, ncon=dp.ncon).peak
                              for i in (g[:1] if which == "nominal" else g)) for g in dp.groups])
+
+
+def _level_task(i: int):
+    """:func:`full_order_bound` of plant ``i`` (its ValueError's message when SB10AD fails; a
+    :func:`forked_map` task)."""
+    nmeas, ncon = shared("sizes")
+    try:
+        return full_order_bound(shared("plants")[i], nmeas, ncon, runs=shared("runs"))
+    except ValueError as exc:
+        return str(exc)
+
+
+def _robust_task(alpha: float):
+    """``rs`` of :meth:`ReshapingProblem._coarse_robust_stability` (a :func:`forked_map` task)."""
+    return shared("problem")._coarse_robust_stability(shared("controller"), alpha)[1]
+
+
+def _sensitivity_task(alpha: float):
+    """``(mu peak, critical frequency, margin sensitivity)`` of the loop at ``alpha`` for
+    :meth:`ReshapingProblem.limiting_blocks` (None: unstable nominal loop; a :func:`forked_map`
+    task)."""
+    from flexreshape.analysis.sensitivity import margin_sensitivity
+
+    M, rs = shared("problem")._coarse_robust_stability(shared("controller"), alpha)
+    if rs is None:
+        return None
+    return float(np.max(rs.mu_upper)), float(rs.critical_frequency), \
+        margin_sensitivity(M, [rs.critical_frequency])
 
 
 def _nearly_real_blocks(usys: UncertainSystem, delta: np.ndarray, tol: float = 0.02) -> np.ndarray:
@@ -799,7 +838,7 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                       robust_rounds: int = 2, robust_iter: int = 150, robust_max: int = 6,
                       robust_blocks=None, robust_accept: float | None = None, robust_extra: int = 2,
                       robust_method: str = "channels", verbose: bool = False, progress=None,
-                      **hinfstruct_options) -> ReshapingDesign:
+                      workers: int | None = None, **hinfstruct_options) -> ReshapingDesign:
     """Tune the structured LPV controller K(alpha) of eq. (23) on the multi-model problem (27).
 
     The composition of the verbs of :class:`~flexreshape.design.problem.ReshapingProblem`:
@@ -897,6 +936,10 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
     progress : callable(str), optional
         Receives a line per continuation step and every 25 optimiser iterations (the pipeline
         stage logs them).
+    workers : int, optional
+        Processes for the independent work (:class:`ReshapingProblem`'s ``workers``, and
+        :func:`~flexreshape.synthesis.hinfstruct`'s level-set tests); default: the cores this
+        process may use. The design does not depend on it.
     **hinfstruct_options
         Further keywords of :func:`~flexreshape.synthesis.hinfstruct` (e.g. ``method``).
 
@@ -922,10 +965,12 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
 
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
+    workers = default_workers() if workers is None else workers
     problem = ReshapingProblem(G_exp, reference, weights, alphas, n_samples, epsilon, order, seed=rng,
                                stability_alphas=stability_alphas, stability_weight=stability_weight,
                                stability_effort_weight=stability_effort_weight,
-                               options={"verbose": verbose, **hinfstruct_options}, progress=progress)
+                               options={"verbose": verbose, "workers": workers, **hinfstruct_options},
+                               progress=progress, workers=workers)
     if initial is None and continuation:
         res, path = problem.continuation(continuation, step_iter=step_iter, max_iter=max_iter,
                                          starts=starts, growth=growth, seed=rng)

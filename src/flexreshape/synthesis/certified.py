@@ -23,9 +23,12 @@ function matrix", Systems & Control Letters 14 (1990) 287-293.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 from dataclasses import dataclass
 
 import numpy as np
+
+from ..threads import blas_limited
 
 
 @dataclass(frozen=True)
@@ -99,8 +102,76 @@ def crossing_frequencies(Acl, Bcl, Ccl, Dcl, gamma: float, rtol: float = 1e-6):
     return np.unique(np.abs(lam.imag[near]))
 
 
+class LevelSetWorker:
+    """A forked process that runs :func:`crossing_frequencies` for :func:`certified_max`.
+
+    ``certified_max`` tests the loops one after the other at the running maximum ``L``; once the
+    loop of the largest lower bound is settled, the level rarely moves again, so the tests of the
+    second half of the remaining loops are handed to this process at that level while the first
+    half runs here. A result is used only for the very test the serial order would make (same
+    loop, same level, bit for bit), so the outcome is the serial one; a test at a level that has
+    moved meanwhile is made here again. Use it as a context manager (or call :meth:`close`).
+    """
+
+    def __init__(self):
+        ctx = mp.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_serve_crossings, args=(child,), daemon=True)
+        self._proc.start()
+        child.close()
+        self._pending = False
+
+    def submit(self, loops, gamma: float, rtol: float) -> None:
+        """Start ``[crossing_frequencies(*loop, gamma, rtol) for loop in loops]``."""
+        self.drain()
+        self._conn.send((list(loops), float(gamma), float(rtol)))
+        self._pending = True
+
+    @property
+    def pending(self) -> bool:
+        """Whether a submitted result has not been collected."""
+        return self._pending
+
+    def result(self) -> list:
+        """``(gamma, crossings)`` per loop of the last :meth:`submit` (waits for it)."""
+        self._pending = False
+        gamma, found = self._conn.recv()
+        return [(gamma, cr) for cr in found]
+
+    def drain(self) -> None:
+        """Wait for and drop a result nobody asked for (an evaluation that stopped early)."""
+        if self._pending:
+            self.result()
+
+    def close(self) -> None:
+        if self._proc.is_alive():
+            self.drain()
+            self._conn.send(None)
+            self._proc.join(timeout=10)
+            if self._proc.is_alive():
+                self._proc.terminate()
+        self._conn.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _serve_crossings(conn) -> None:
+    with blas_limited():
+        while True:
+            job = conn.recv()
+            if job is None:
+                return
+            loops, gamma, rtol = job
+            conn.send((gamma, [crossing_frequencies(*loop, gamma, rtol) for loop in loops]))
+
+
 def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
-                  fallback=None, rtol: float = 1e-6, max_iter: int = 30) -> CertifiedMax:
+                  fallback=None, rtol: float = 1e-6, max_iter: int = 30,
+                  worker: LevelSetWorker | None = None) -> CertifiedMax:
     """``max_i ||T_i||_inf`` over stable closed loops, certified to a relative ``tol``.
 
     Parameters
@@ -122,6 +193,9 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
         as a crossing.
     max_iter : int
         Level-set iterations per loop before the fallback takes over.
+    worker : LevelSetWorker, optional
+        Runs part of the level-set tests in a second process; the result is the same, bit for
+        bit, as without it.
 
     Returns
     -------
@@ -150,10 +224,25 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
 
     if L >= bound:
         return result(True)
-    for i in np.argsort(-lower):
-        i = int(i)
+    order = [int(i) for i in np.argsort(-lower)]
+    # the second half of the loops after the first, tested in the worker at the level reached
+    # once the first loop is settled; ahead: loop -> (level, crossings) of those tests
+    late = order[1 + m // 2:] if worker is not None else []
+    ahead: dict = {}
+
+    def crossings(i, level):
+        if i in late and not ahead and worker.pending:
+            ahead.update(zip(late, worker.result(), strict=True))
+        got = ahead.pop(i, None)
+        if got is not None and got[0] == level:
+            return got[1]
+        return crossing_frequencies(*loops[i], level, rtol)
+
+    for n_done, i in enumerate(order):
+        if n_done == 1 and late:
+            worker.submit([loops[j] for j in late], L * (1.0 + 2.0 * tol), rtol)
         for _ in range(max_iter):
-            cr = crossing_frequencies(*loops[i], L * (1.0 + 2.0 * tol), rtol)
+            cr = crossings(i, L * (1.0 + 2.0 * tol))
             if cr is not None and cr.size == 0:
                 break                               # certified: ||T_i|| < (1 + 2 tol) L
             best = (-np.inf, np.nan)

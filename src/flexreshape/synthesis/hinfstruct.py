@@ -11,6 +11,7 @@ for the algorithms and the measured comparison.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -19,6 +20,8 @@ import control
 import numpy as np
 
 from ..analysis import hinf_norm
+from ..threads import blas_limited
+from .certified import LevelSetWorker
 from .closed_loop import augment, partition
 from .minimax import minimax
 from .nonsmooth import OptimResult, bfgs, gradient_sampling
@@ -411,7 +414,8 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
                tol: float = 1e-7, max_iter: int = 300, ftol: float = 1e-6,
                sampling: bool = False, stability_margin: float = 1e-7,
                frequency_scale: float | None = None, method: str = "hybrid",
-               minimal: bool = False, warm_start: bool = False, verbose: bool = False, callback: Callable | None = None) -> StructuredDesign:
+               minimal: bool = False, warm_start: bool = False, workers: int = 1,
+               verbose: bool = False, callback: Callable | None = None) -> StructuredDesign:
     """Structured (and affine LPV) multi-model H-infinity synthesis by nonsmooth optimisation.
 
     Minimises ``max_i ||F_l(P_i, K(alpha_i))||_inf`` over the free controller entries (paper
@@ -508,6 +512,10 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
         trajectory depends on them (a start perturbed by ``1e-12`` ends about 1 % apart after 300
         iterations), so they are off by default to keep existing results reproducible; together
         they make each iteration 3-5x cheaper on the design problem (``docs/synthesis.md``).
+    workers : int
+        With ``warm_start``, 2 (or more) runs part of the level-set tests of every evaluation in
+        a second, forked process (:class:`~flexreshape.synthesis.certified.LevelSetWorker`);
+        the result is the same, bit for bit, as with 1 (default: all in this process).
     verbose : bool
         Print progress (one line per 20 iterations and per start).
     callback : callable, optional
@@ -542,6 +550,25 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
     P. Apkarian, D. Noll and O. Prot, J. Convex Analysis 16 (2009) 641–666 (proximity control).
     Paper §3.1, eqs. (23), (27).
     """
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise ValueError(f"hinfstruct: workers must be an integer >= 1, got {workers!r}")
+    worker = LevelSetWorker() if warm_start and workers > 1 and \
+        "fork" in mp.get_all_start_methods() else None
+    try:
+        with blas_limited():
+            return _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initial,
+                               init_scale, tol, max_iter, ftol, sampling, stability_margin,
+                               frequency_scale, method, minimal, warm_start, verbose, callback,
+                               worker)
+    finally:
+        if worker is not None:
+            worker.close()
+
+
+def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initial, init_scale, tol,
+                max_iter, ftol, sampling, stability_margin, frequency_scale, method, minimal,
+                warm_start, verbose, callback, worker) -> StructuredDesign:
+    """:func:`hinfstruct` once its worker is set up (one BLAS thread: the matrices are small)."""
     t_start = time.perf_counter()
     plants = _check_plants(plants, nmeas, ncon)
     alphas = None
@@ -561,7 +588,7 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
             else plants)
     aug = [augment(P, nmeas, ncon, tun.order) for P in work]
     obj_phys = MultiModelObjective(aug, tun, alphas, stability_margin=stability_margin, tol=tol,
-                                   warm_start=warm_start)
+                                   warm_start=warm_start, worker=worker)
     w0 = _characteristic_frequency(plants) if frequency_scale is None else float(frequency_scale)
     if not (np.isfinite(w0) and w0 > 0):
         raise ValueError(f"hinfstruct: frequency_scale must be a positive number, got {w0!r}")

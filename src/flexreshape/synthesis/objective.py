@@ -78,10 +78,13 @@ class MultiModelObjective:
         certified_max` from the peak frequencies of the last evaluation (one Hamiltonian
         eigenvalue test for most plants) instead of one ``AB13DD`` call per plant; the value is
         certified to the same relative ``tol``.
+    worker : LevelSetWorker, optional
+        With ``warm_start``, runs part of those eigenvalue tests in a second process (the
+        values are the same, bit for bit).
     """
 
     def __init__(self, plants, tunable, alphas=None, *, stability_margin=1e-7, tol=1e-7,
-                 active_tol=0.0, warm_start=False):
+                 active_tol=0.0, warm_start=False, worker=None):
         self.plants = list(plants)
         self.tunable = tunable
         self.alphas = None if alphas is None else np.asarray(alphas, dtype=float)
@@ -89,6 +92,7 @@ class MultiModelObjective:
         self.tol = float(tol)
         self.active_tol = float(active_tol)
         self.warm_start = bool(warm_start)
+        self.worker = worker
         self.n_evaluations = 0
         self.n_certified_fallbacks = 0
         self._order = np.arange(len(self.plants))
@@ -193,7 +197,7 @@ class MultiModelObjective:
         """``__call__`` by :func:`~flexreshape.synthesis.certified.certified_max` from the last
         peaks: the max is certified to ``tol``, the other plants only below it."""
         loops = list(zip(Acl, Bcl, Ccl, Dcl, strict=True))
-        res = certified_max(loops, [[w] for w in self._peaks], self.tol, bound)
+        res = certified_max(loops, [[w] for w in self._peaks], self.tol, bound, worker=self.worker)
         self.n_certified_fallbacks += res.fallbacks
         if res.exceeded:
             return res.value, None

@@ -1,0 +1,75 @@
+"""forked_map and the design's parallel verbs: the serial results, bit for bit, in item order,
+with shared inputs that do not pickle (python-control's StateSpace)."""
+
+import pickle
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+from flexreshape.design.pool import forked_map, shared
+from flexreshape.design.problem import ReshapingProblem
+
+
+def _gain_at(w):
+    """|G(jw)| of the shared system (a module-level task, as forked_map needs)."""
+    return float(abs(shared("G")(1j * w)))
+
+
+def test_forked_map_shares_inputs_that_do_not_pickle_and_keeps_item_order():
+    G = control.ss([[-1.0, 5.0], [-5.0, -1.0]], [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]])
+    with pytest.raises(Exception):
+        pickle.dumps(G)        # why the inputs travel by fork
+    w = np.linspace(0.5, 8.0, 9)
+    ref = [float(abs(G(1j * x))) for x in w]
+    assert forked_map(_gain_at, w, {"G": G}, workers=1) == ref
+    assert forked_map(_gain_at, w, {"G": G}, workers=2) == ref
+
+
+def test_forked_map_removes_its_inputs_afterwards():
+    forked_map(_gain_at, [1.0], {"G": control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])})
+    with pytest.raises(KeyError):
+        shared("G")
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True])
+def test_forked_map_refuses_a_bad_worker_count(bad):
+    with pytest.raises(ValueError, match="forked_map: workers must be a positive integer"):
+        forked_map(_gain_at, [1.0], {}, workers=bad)
+
+
+@pytest.fixture(scope="module")
+def tuned_problem(small):
+    p = ReshapingProblem(small["G_exp"], small["H"], small["W"], alphas=(-1.0, 0.0, 1.0), n_samples=1,
+                         order=2, seed=4, workers=1)
+    return p, p.tune(None, max_iter=15, starts=1, seed=0)
+
+
+def _with_workers(p, n):
+    return ReshapingProblem(p.G_exp, p.reference, p.weights, p.alphas, p.n_samples, p.epsilon, p.order,
+                            seed=4, workers=n)
+
+
+def test_full_order_levels_with_two_workers_are_the_serial_ones(tuned_problem):
+    p, _ = tuned_problem
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = p.full_order_levels("all", runs=1)
+        got = _with_workers(p, 2).full_order_levels("all", runs=1)
+    for a, b in zip(got, ref, strict=True):
+        assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_robust_phase_analyses_with_two_workers_are_the_serial_ones(tuned_problem):
+    # the per-alpha tasks of limiting_blocks (acceptance_mu and the worst-case rounds run the
+    # same coarse robust-stability analysis through forked_map)
+    from flexreshape.design.problem import _sensitivity_task
+
+    p, res = tuned_problem
+    inputs = {"problem": p, "controller": res.controller}
+    ref = forked_map(_sensitivity_task, [-1.0, 1.0], inputs, workers=1)
+    got = forked_map(_sensitivity_task, [-1.0, 1.0], inputs, workers=2)
+    for (mu, w, sens), (mu_r, w_r, sens_r) in zip(got, ref, strict=True):
+        assert (mu, w) == (mu_r, w_r)
+        assert sens.percent == sens_r.percent and sens.mu_widened == sens_r.mu_widened
