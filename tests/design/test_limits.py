@@ -224,3 +224,21 @@ def test_limit_sweep_warns_when_no_controller_can_meet_the_requirements(small):
         warnings.simplefilter("error")
         sw = limit_sweep(small["G"], small["H"], small["W"], [-1.0])   # the fixture's weights there: no conflict
     assert sw.limit[0] < 1.0
+
+
+def test_limit_sweep_over_two_workers_is_the_serial_sweep_and_matches_each_alpha(small):
+    from flexreshape.analysis import hinf_norm
+    from flexreshape.design import closed_loop, generalized_plant, limit_sweep, performance_limit
+    from flexreshape.design.problem import ReshapingProblem
+
+    K = ReshapingProblem(small["G_exp"], small["H"], small["W"], order=2).initial_controller(seed=0)
+    alphas = np.linspace(-1.0, 1.0, 5)
+    ref = limit_sweep(small["G_exp"], small["H"], small["W"], alphas, K, workers=1)
+    got = limit_sweep(small["G_exp"], small["H"], small["W"], alphas, K, workers=2)
+    for name in ("alphas", "limit", "limit_frequency_hz", "achieved", "achieved_frequency_hz"):
+        assert np.array_equal(getattr(got, name), getattr(ref, name), equal_nan=True)
+    # each entry is the one-alpha computation (the sweep's bookkeeping keeps the alpha order)
+    gp = generalized_plant(small["G_exp"], small["H"], small["W"], alpha=0.5, epsilon=0.0)
+    assert got.limit[3] == performance_limit(gp).peak
+    assert got.achieved[3] == pytest.approx(hinf_norm(closed_loop(gp, K.at(0.5)).nominal())[0],
+                                            rel=1e-6)

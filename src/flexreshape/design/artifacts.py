@@ -21,6 +21,7 @@ from .figures import (
     figure13_sensitivity,
 )
 from .limits import bode_sensitivity_integral, limit_sweep, loop_sensitivity
+from .pool import default_workers
 from .reference import ReferenceModel
 from .synthesis import ReshapingDesign
 from .weights import DesignWeights
@@ -30,7 +31,7 @@ __all__ = ["write_design_artifacts"]
 
 def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: DesignWeights,
                            design: ReshapingDesign, *, dt: float = 5e-4, G_exp=None,
-                           sweep_alphas=None) -> dict:
+                           sweep_alphas=None, workers: int | None = None) -> dict:
     """Write ``figures/fig11_reference.png``, ``fig12_controller.png``, ``fig13_sensitivity.png``,
     ``controller.json`` and ``controller.c`` under ``out_dir``; return the summary for ``summary.json``.
 
@@ -51,6 +52,9 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         ``fig13_performance_limit.png`` is written.
     sweep_alphas : array_like, optional
         Default: 21 values from -1 to 1 (the mu sweep's grid).
+    workers : int, optional
+        Processes of the sweep (:func:`limit_sweep`'s ``workers``; default: the cores this
+        process may use). The numbers do not depend on it.
 
     Returns
     -------
@@ -97,7 +101,8 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
     sweep = {}
     if G_exp is not None:
         alphas = np.linspace(-1.0, 1.0, 21) if sweep_alphas is None else sweep_alphas
-        sw = limit_sweep(G_exp, reference, weights, alphas, design.controller)
+        sw = limit_sweep(G_exp, reference, weights, alphas, design.controller,
+                         workers=default_workers() if workers is None else workers)
         arts.append(figure13_performance_limit(figs / "fig13_performance_limit.png", G_exp, reference,
                                                 weights, design.controller, sw, gamma=design.gamma))
         k, j = int(np.argmax(sw.limit)), int(np.argmax(sw.achieved))

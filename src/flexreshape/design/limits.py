@@ -469,7 +469,7 @@ class LimitSweep:
 
 
 def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=None, *,
-                warn: bool = True) -> LimitSweep:
+                warn: bool = True, workers: int = 1) -> LimitSweep:
     """:func:`performance_limit` over frozen alphas, with the achieved nominal norm beside it.
 
     The design enforces its constraints at a grid of alphas (paper §3.1); this sweep checks the
@@ -486,6 +486,9 @@ def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=Non
         ``K(alpha)`` with ``at(alpha)``; without it only the limit is computed.
     warn : bool
         Emit :class:`RequirementConflictWarning` where the limit exceeds 1.
+    workers : int
+        Processes over which the alphas are shared out (:func:`~flexreshape.design.pool.forked_map`);
+        the result does not depend on it.
 
     Returns
     -------
@@ -502,30 +505,16 @@ def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=Non
         As :func:`~flexreshape.design.generalized_plant`; ArgumentError for an empty ``alphas``; a controller
         without ``at``.
     """
-    from flexreshape.analysis import hinf_norm
-
-    from .plant import closed_loop, generalized_plant
+    from .pool import forked_map
 
     a = np.asarray(alphas, dtype=float).ravel()
     if a.size == 0:
         raise ArgumentError("alphas must hold at least one value")
     if controller is not None and not callable(getattr(controller, "at", None)):
         raise TypeError(f"controller must have an at(alpha) method, got {type(controller).__name__}")
-    lim, flim, ach, fach = [], [], [], []
-    for x in a:
-        gp = generalized_plant(G_exp, reference, weights, alpha=float(x), epsilon=0.0)
-        L = performance_limit(gp)
-        lim.append(L.peak)
-        flim.append(L.peak_frequency_hz)
-        if controller is not None:
-            M = closed_loop(gp, controller.at(float(x))).nominal()
-            if M.nstates and np.max(np.linalg.eigvals(M.A).real) >= 0:
-                ach.append(np.inf)
-                fach.append(np.nan)
-            else:
-                g, w = hinf_norm(M)
-                ach.append(g)
-                fach.append(w / (2 * np.pi))
+    per = forked_map(_sweep_point, a.tolist(), {"sweep": (G_exp, reference, weights, controller)},
+                     workers)
+    lim, flim, ach, fach = (list(v) for v in zip(*per, strict=True))
     lim = np.array(lim)
     if warn and np.any(lim > 1.0):
         k = int(np.argmax(lim))
@@ -537,3 +526,24 @@ def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=Non
     if controller is None:
         return LimitSweep(a, lim, np.array(flim), None, None)
     return LimitSweep(a, lim, np.array(flim), np.array(ach), np.array(fach))
+
+
+def _sweep_point(alpha: float):
+    """``(limit peak, its Hz, achieved norm, its Hz)`` of :func:`limit_sweep` at one alpha (a
+    :func:`~flexreshape.design.pool.forked_map` task; the achieved pair is None without a
+    controller)."""
+    from flexreshape.analysis import hinf_norm
+
+    from .plant import closed_loop, generalized_plant
+    from .pool import shared
+
+    G_exp, reference, weights, controller = shared("sweep")
+    gp = generalized_plant(G_exp, reference, weights, alpha=alpha, epsilon=0.0)
+    L = performance_limit(gp)
+    if controller is None:
+        return L.peak, L.peak_frequency_hz, None, None
+    M = closed_loop(gp, controller.at(alpha)).nominal()
+    if M.nstates and np.max(np.linalg.eigvals(M.A).real) >= 0:
+        return L.peak, L.peak_frequency_hz, np.inf, np.nan
+    g, w = hinf_norm(M)
+    return L.peak, L.peak_frequency_hz, g, w / (2 * np.pi)
