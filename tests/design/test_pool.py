@@ -33,6 +33,19 @@ def test_forked_map_removes_its_inputs_afterwards():
         shared("G")
 
 
+def _fails_at_two(x):
+    if x == 2:
+        raise ArithmeticError("task 2 fails")
+    return x
+
+
+def test_forked_map_reraises_a_task_error_and_leaves_no_inputs_behind():
+    with pytest.raises(ArithmeticError, match="task 2 fails"):
+        forked_map(_fails_at_two, [1, 2, 3], {"G": 1.0}, workers=2)
+    with pytest.raises(KeyError):
+        shared("G")
+
+
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True])
 def test_forked_map_refuses_a_bad_worker_count(bad):
     with pytest.raises(ValueError, match="forked_map: workers must be a positive integer"):

@@ -16,6 +16,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import signal
 
 from flexreshape.parallel import map_tasks
 
@@ -72,8 +73,21 @@ def forked_map(func, items, inputs: dict, workers: int | None = None) -> list:
     try:
         if n <= 1 or "fork" not in mp.get_all_start_methods():
             return map_tasks(func, items)
-        with cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork")) as ex:
-            return map_tasks(func, items, ex)
+        ex = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"),
+                                    initializer=_ignore_sigint)
+        try:
+            out = map_tasks(func, items, ex)
+        except BaseException:
+            # Ctrl-C or a failed task: the tasks not started are dropped, not waited for
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
+        ex.shutdown()
+        return out
     finally:
         _SHARED.clear()
         _SHARED.update(saved)
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C is the parent's to handle (it drops the pool); a worker finishes its task and exits
+    signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -24,6 +24,7 @@ function matrix", Systems & Control Letters 14 (1990) 287-293.
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 from dataclasses import dataclass
 
 import numpy as np
@@ -144,12 +145,17 @@ class LevelSetWorker:
             self.result()
 
     def close(self) -> None:
-        if self._proc.is_alive():
-            self.drain()
-            self._conn.send(None)
-            self._proc.join(timeout=10)
+        """Stop the process (after its current test; at once if it does not answer)."""
+        try:
             if self._proc.is_alive():
-                self._proc.terminate()
+                self.drain()
+                self._conn.send(None)
+        except (EOFError, OSError):
+            pass
+        self._proc.join(timeout=5)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join()
         self._conn.close()
 
     def __enter__(self):
@@ -160,6 +166,8 @@ class LevelSetWorker:
 
 
 def _serve_crossings(conn) -> None:
+    # Ctrl-C is the parent's to handle: it stops this process through close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     with blas_limited():
         while True:
             job = conn.recv()
