@@ -8,7 +8,7 @@ import control
 import numpy as np
 import pytest
 
-from flexreshape.design.pool import forked_map, shared
+from flexreshape.design.pool import forked_chain, forked_map, shared
 from flexreshape.design.problem import ReshapingProblem
 
 
@@ -46,6 +46,22 @@ def test_forked_map_reraises_a_task_error_and_leaves_no_inputs_behind():
         shared("G")
 
 
+def _double(x):
+    return 2.0 * x
+
+
+def _plus_gain(x, y):
+    return y + _gain_at(x)
+
+
+def test_forked_chain_feeds_each_first_result_to_its_second_step():
+    G = control.ss([[-2.0]], [[1.0]], [[3.0]], [[0.0]])
+    w = [0.1, 1.0, 4.0, 9.0, 20.0]
+    ref = [2.0 * x + float(abs(G(1j * x))) for x in w]
+    for n in (1, 2):
+        assert forked_chain(_double, _plus_gain, w, {"G": G}, workers=n) == ref
+
+
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True])
 def test_forked_map_refuses_a_bad_worker_count(bad):
     with pytest.raises(ValueError, match="forked_map: workers must be a positive integer"):
@@ -77,12 +93,18 @@ def test_full_order_levels_with_two_workers_are_the_serial_ones(tuned_problem):
 def test_robust_phase_analyses_with_two_workers_are_the_serial_ones(tuned_problem):
     # the per-alpha tasks of limiting_blocks (acceptance_mu and the worst-case rounds run the
     # same coarse robust-stability analysis through forked_map)
-    from flexreshape.design.problem import _sensitivity_task
+    from flexreshape.design.problem import _robust_task, _sensitivity_task
 
     p, res = tuned_problem
     inputs = {"problem": p, "controller": res.controller}
-    ref = forked_map(_sensitivity_task, [-1.0, 1.0], inputs, workers=1)
-    got = forked_map(_sensitivity_task, [-1.0, 1.0], inputs, workers=2)
+    ref = forked_chain(_robust_task, _sensitivity_task, [-1.0, 1.0], inputs, workers=1)
+    got = forked_chain(_robust_task, _sensitivity_task, [-1.0, 1.0], inputs, workers=2)
     for (mu, w, sens), (mu_r, w_r, sens_r) in zip(got, ref, strict=True):
         assert (mu, w) == (mu_r, w_r)
         assert sens.percent == sens_r.percent and sens.mu_widened == sens_r.mu_widened
+    # the second step rebuilds M(alpha): the sensitivity of the analysed loop itself, unchanged
+    from flexreshape.analysis.sensitivity import margin_sensitivity
+
+    M, rs = p._coarse_robust_stability(res.controller, 1.0)
+    direct = margin_sensitivity(M, [rs.critical_frequency])
+    assert got[1][2].percent == direct.percent and got[1][1] == rs.critical_frequency

@@ -20,7 +20,7 @@ import signal
 
 from flexreshape.parallel import map_tasks
 
-__all__ = ["default_workers", "forked_map", "shared"]
+__all__ = ["default_workers", "forked_chain", "forked_map", "shared"]
 
 _SHARED: dict = {}
 
@@ -79,6 +79,40 @@ def forked_map(func, items, inputs: dict, workers: int | None = None) -> list:
             out = map_tasks(func, items, ex)
         except BaseException:
             # Ctrl-C or a failed task: the tasks not started are dropped, not waited for
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
+        ex.shutdown()
+        return out
+    finally:
+        _SHARED.clear()
+        _SHARED.update(saved)
+
+
+def forked_chain(first, then, items, inputs: dict, workers: int | None = None) -> list:
+    """``[then(item, first(item)) for item in items]``, each ``then`` started as soon as its
+    ``first`` has finished (so that two-step tasks of unequal lengths keep every process busy).
+
+    Parameters and errors as :func:`forked_map`; ``first``'s results must pickle.
+    """
+    items = list(items)
+    n = default_workers() if workers is None else workers
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"forked_chain: workers must be a positive integer, got {workers!r}")
+    saved = dict(_SHARED)
+    _SHARED.update(inputs)
+    try:
+        if min(n, 2 * len(items)) <= 1 or "fork" not in mp.get_all_start_methods():
+            return [then(item, first(item)) for item in items]
+        ex = cf.ProcessPoolExecutor(max_workers=min(n, 2 * len(items)),
+                                    mp_context=mp.get_context("fork"), initializer=_ignore_sigint)
+        try:
+            firsts = {ex.submit(first, item): k for k, item in enumerate(items)}
+            seconds = {}
+            for f in cf.as_completed(firsts):
+                k = firsts[f]
+                seconds[k] = ex.submit(then, items[k], f.result())
+            out = [seconds[k].result() for k in range(len(items))]
+        except BaseException:
             ex.shutdown(wait=False, cancel_futures=True)
             raise
         ex.shutdown()

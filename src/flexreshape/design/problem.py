@@ -32,7 +32,7 @@ from flexreshape.synthesis import LPVStateSpace, StructuredDesign, hinfstruct
 from flexreshape.uncertain import UncertainSystem
 
 from .plant import generalized_plant
-from .pool import default_workers, forked_map, shared
+from .pool import default_workers, forked_chain, forked_map, shared
 from .synthesis import ReshapingDesign, _balanced, _worst_norm, full_order_bound, modal_initial
 from .weights import DesignWeights
 
@@ -438,8 +438,8 @@ class ReshapingProblem:
         ``info.Sensitivity``) at the critical frequency of some alpha, most sensitive first."""
         real = {b.name for b in self.G_exp.blocks if b.kind == "real"}
         names: dict = {}
-        found = forked_map(_sensitivity_task, [float(a) for a in alphas],
-                           {"problem": self, "controller": controller}, self.workers)
+        found = forked_chain(_robust_task, _sensitivity_task, [float(a) for a in alphas],
+                             {"problem": self, "controller": controller}, self.workers)
         for a, got in zip(alphas, found, strict=True):
             if got is None:
                 continue  # no margin to share out: the nominal loop itself is unstable
@@ -791,15 +791,18 @@ def _robust_task(alpha: float):
     return shared("problem")._coarse_robust_stability(shared("controller"), alpha)[1]
 
 
-def _sensitivity_task(alpha: float):
+def _sensitivity_task(alpha: float, rs):
     """``(mu peak, critical frequency, margin sensitivity)`` of the loop at ``alpha`` for
-    :meth:`ReshapingProblem.limiting_blocks` (None: unstable nominal loop; a :func:`forked_map`
-    task)."""
+    :meth:`ReshapingProblem.limiting_blocks`, from its ``rs`` (:func:`_robust_task`; None:
+    unstable nominal loop; the second step of a :func:`forked_chain` task)."""
     from flexreshape.analysis.sensitivity import margin_sensitivity
 
-    M, rs = shared("problem")._coarse_robust_stability(shared("controller"), alpha)
+    from .robustness import design_closed_loop
+
     if rs is None:
         return None
+    p = shared("problem")
+    M = design_closed_loop(p.G_exp, p.reference, p.weights, shared("controller"), float(alpha))
     return float(np.max(rs.mu_upper)), float(rs.critical_frequency), \
         margin_sensitivity(M, [rs.critical_frequency])
 
