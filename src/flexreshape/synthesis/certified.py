@@ -106,12 +106,14 @@ def crossing_frequencies(Acl, Bcl, Ccl, Dcl, gamma: float, rtol: float = 1e-6):
 class LevelSetWorker:
     """A forked process that runs :func:`crossing_frequencies` for :func:`certified_max`.
 
-    ``certified_max`` tests the loops one after the other at the running maximum ``L``; once the
-    loop of the largest lower bound is settled, the level rarely moves again, so the tests of the
-    second half of the remaining loops are handed to this process at that level while the first
-    half runs here. A result is used only for the very test the serial order would make (same
-    loop, same level, bit for bit), so the outcome is the serial one; a test at a level that has
-    moved meanwhile is made here again. Use it as a context manager (or call :meth:`close`).
+    ``certified_max`` tests the loops one after the other, in decreasing order of their lower
+    bounds, at the running maximum ``L``. With a worker, the loops after the first are handed to
+    this process as well, which tests them from the other end of the order at the level it was
+    last told (``certified_max`` tells it every new ``L``), while ``certified_max`` goes on from
+    the front; they meet in the middle. A result is used only for the very test the serial order
+    makes (same loop, same level, bit for bit), so the outcome is the serial one; a test at a
+    level that has moved meanwhile, or that the worker has not reached, is made here. Use it as a
+    context manager (or call :meth:`close`).
     """
 
     def __init__(self):
@@ -120,35 +122,51 @@ class LevelSetWorker:
         self._proc = ctx.Process(target=_serve_crossings, args=(child,), daemon=True)
         self._proc.start()
         child.close()
-        self._pending = False
+        self._busy = False
+        self._found: dict = {}
 
-    def submit(self, loops, gamma: float, rtol: float) -> None:
-        """Start ``[crossing_frequencies(*loop, gamma, rtol) for loop in loops]``."""
-        self.drain()
-        self._conn.send((list(loops), float(gamma), float(rtol)))
-        self._pending = True
+    def start(self, keys, loops, gamma: float, rtol: float) -> None:
+        """Start testing ``loops`` (named by ``keys``) in the order given, at level ``gamma``."""
+        self.finish()
+        self._conn.send((list(keys), list(loops), float(gamma), float(rtol)))
+        self._busy = True
 
-    @property
-    def pending(self) -> bool:
-        """Whether a submitted result has not been collected."""
-        return self._pending
+    def level(self, gamma: float) -> None:
+        """Test the loops not yet reached at ``gamma`` from now on."""
+        if self._busy:
+            self._conn.send(float(gamma))
 
-    def result(self) -> list:
-        """``(gamma, crossings)`` per loop of the last :meth:`submit` (waits for it)."""
-        self._pending = False
-        gamma, found = self._conn.recv()
-        return [(gamma, cr) for cr in found]
+    def take(self, key, gamma: float):
+        """``(True, crossings)`` if the worker has tested ``key`` at exactly ``gamma``, else
+        ``(False, None)`` (never waits)."""
+        while self._busy and self._conn.poll():
+            self._receive()
+        got = self._found.pop(key, None)
+        if got is not None and got[0] == gamma:
+            return True, got[1]
+        return False, None
 
-    def drain(self) -> None:
-        """Wait for and drop a result nobody asked for (an evaluation that stopped early)."""
-        if self._pending:
-            self.result()
+    def _receive(self) -> None:
+        msg = self._conn.recv()
+        if msg == "done":
+            self._busy = False
+        else:
+            key, gamma, cr = msg
+            self._found[key] = (gamma, cr)
+
+    def finish(self) -> None:
+        """End the current job (after the test under way) and drop what nobody asked for."""
+        if self._busy:
+            self._conn.send("stop")
+            while self._busy:
+                self._receive()
+        self._found.clear()
 
     def close(self) -> None:
         """Stop the process (after its current test; at once if it does not answer)."""
         try:
             if self._proc.is_alive():
-                self.drain()
+                self.finish()
                 self._conn.send(None)
         except (EOFError, OSError):
             pass
@@ -173,8 +191,21 @@ def _serve_crossings(conn) -> None:
             job = conn.recv()
             if job is None:
                 return
-            loops, gamma, rtol = job
-            conn.send((gamma, [crossing_frequencies(*loop, gamma, rtol) for loop in loops]))
+            keys, loops, gamma, rtol = job
+            stopped = False
+            for key, loop in zip(keys, loops, strict=True):
+                while conn.poll():
+                    msg = conn.recv()
+                    if msg == "stop":
+                        stopped = True
+                        break
+                    gamma = msg
+                if stopped:
+                    break
+                conn.send((key, gamma, crossing_frequencies(*loop, gamma, rtol)))
+            while not stopped:
+                stopped = conn.recv() == "stop"
+            conn.send("done")
 
 
 def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
@@ -233,22 +264,22 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
     if L >= bound:
         return result(True)
     order = [int(i) for i in np.argsort(-lower)]
-    # the second half of the loops after the first, tested in the worker at the level reached
-    # once the first loop is settled; ahead: loop -> (level, crossings) of those tests
-    late = order[1 + m // 2:] if worker is not None else []
-    ahead: dict = {}
+    if worker is not None and m > 2:
+        # the loops after the first, from the far end; the worker hears of every new level
+        worker.start(order[:0:-1], [loops[j] for j in order[:0:-1]], L * (1.0 + 2.0 * tol), rtol)
 
     def crossings(i, level):
-        if i in late and not ahead and worker.pending:
-            ahead.update(zip(late, worker.result(), strict=True))
-        got = ahead.pop(i, None)
-        if got is not None and got[0] == level:
-            return got[1]
+        if worker is not None:
+            done, cr = worker.take(i, level)
+            if done:
+                return cr
         return crossing_frequencies(*loops[i], level, rtol)
 
-    for n_done, i in enumerate(order):
-        if n_done == 1 and late:
-            worker.submit([loops[j] for j in late], L * (1.0 + 2.0 * tol), rtol)
+    def raised():
+        if worker is not None:
+            worker.level(L * (1.0 + 2.0 * tol))
+
+    for i in order:
         for _ in range(max_iter):
             cr = crossings(i, L * (1.0 + 2.0 * tol))
             if cr is not None and cr.size == 0:
@@ -270,11 +301,13 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
                     lower[i], freqs[i] = best
                 if best[0] > L:
                     L, imax = best[0], i
+                    raised()
                 break
             lower[i], freqs[i] = best
             L, imax = best[0], i
             if L >= bound:
                 return result(True)
+            raised()
         else:
             g, w = fallback(*loops[i], tol)
             fallbacks += 1
@@ -282,6 +315,7 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
                 lower[i], freqs[i] = float(g), float(w)
             if g > L:
                 L, imax = float(g), i
+                raised()
         if L >= bound:
             return result(True)
     return result(False)
