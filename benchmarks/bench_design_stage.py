@@ -67,7 +67,12 @@ def main():
     run = os.environ.get("FLEXRESHAPE_BENCH_RUN", "runs/latest")
     G_exp, ref, weights, opts = _inputs(run)
     print(f"run {run}: {opts['max_iter']} iterations; load average {os.getloadavg()}")
-    out = {w: _run(G_exp, ref, weights, opts, w) for w in (1, 2)}
+    out = {}
+    for w in (1, 2):
+        out[w] = _run(G_exp, ref, weights, opts, w)
+        print(f"{w} worker(s): gamma {out[w][0].gamma!r}; wall / cpu (s) "
+              + ", ".join(f"{k} {a:.1f} / {b:.1f}" for k, (a, b) in out[w][2].items())
+              + f"; load average {os.getloadavg()}", flush=True)
     (d1, s1, p1), (d2, s2, p2) = out[1], out[2]
     same = (np.array_equal(d1.structured.theta, d2.structured.theta)
             and np.array_equal(d1.structured.gammas, d2.structured.gammas)
