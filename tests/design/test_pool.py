@@ -19,7 +19,7 @@ def _gain_at(w):
 
 def test_forked_map_shares_inputs_that_do_not_pickle_and_keeps_item_order():
     G = control.ss([[-1.0, 5.0], [-5.0, -1.0]], [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]])
-    with pytest.raises(Exception):
+    with pytest.raises((AttributeError, pickle.PicklingError)):
         pickle.dumps(G)        # why the inputs travel by fork
     w = np.linspace(0.5, 8.0, 9)
     ref = [float(abs(G(1j * x))) for x in w]
