@@ -23,9 +23,13 @@ function matrix", Systems & Control Letters 14 (1990) 287-293.
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import signal
 from dataclasses import dataclass
 
 import numpy as np
+
+from ..threads import blas_limited
 
 
 @dataclass(frozen=True)
@@ -99,8 +103,114 @@ def crossing_frequencies(Acl, Bcl, Ccl, Dcl, gamma: float, rtol: float = 1e-6):
     return np.unique(np.abs(lam.imag[near]))
 
 
+class LevelSetWorker:
+    """A forked process that runs :func:`crossing_frequencies` for :func:`certified_max`.
+
+    ``certified_max`` tests the loops one after the other, in decreasing order of their lower
+    bounds, at the running maximum ``L``. With a worker, the loops after the first are handed to
+    this process as well, which tests them from the other end of the order at the level it was
+    last told (``certified_max`` tells it every new ``L``), while ``certified_max`` goes on from
+    the front; they meet in the middle. A result is used only for the very test the serial order
+    makes (same loop, same level, bit for bit), so the outcome is the serial one; a test at a
+    level that has moved meanwhile, or that the worker has not reached, is made here. Use it as a
+    context manager (or call :meth:`close`).
+    """
+
+    def __init__(self):
+        ctx = mp.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_serve_crossings, args=(child,), daemon=True)
+        self._proc.start()
+        child.close()
+        self._busy = False
+        self._found: dict = {}
+
+    def start(self, keys, loops, gamma: float, rtol: float) -> None:
+        """Start testing ``loops`` (named by ``keys``) in the order given, at level ``gamma``."""
+        self.finish()
+        self._conn.send((list(keys), list(loops), float(gamma), float(rtol)))
+        self._busy = True
+
+    def level(self, gamma: float) -> None:
+        """Test the loops not yet reached at ``gamma`` from now on."""
+        if self._busy:
+            self._conn.send(float(gamma))
+
+    def take(self, key, gamma: float):
+        """``(True, crossings)`` if the worker has tested ``key`` at exactly ``gamma``, else
+        ``(False, None)`` (never waits)."""
+        while self._busy and self._conn.poll():
+            self._receive()
+        got = self._found.pop(key, None)
+        if got is not None and got[0] == gamma:
+            return True, got[1]
+        return False, None
+
+    def _receive(self) -> None:
+        msg = self._conn.recv()
+        if msg == "done":
+            self._busy = False
+        else:
+            key, gamma, cr = msg
+            self._found[key] = (gamma, cr)
+
+    def finish(self) -> None:
+        """End the current job (after the test under way) and drop what nobody asked for."""
+        if self._busy:
+            self._conn.send("stop")
+            while self._busy:
+                self._receive()
+        self._found.clear()
+
+    def close(self) -> None:
+        """Stop the process (after its current test; at once if it does not answer)."""
+        try:
+            if self._proc.is_alive():
+                self.finish()
+                self._conn.send(None)
+        except (EOFError, OSError):
+            pass
+        self._proc.join(timeout=5)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join()
+        self._conn.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _serve_crossings(conn) -> None:
+    # Ctrl-C is the parent's to handle: it stops this process through close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with blas_limited():
+        while True:
+            job = conn.recv()
+            if job is None:
+                return
+            keys, loops, gamma, rtol = job
+            stopped = False
+            for key, loop in zip(keys, loops, strict=True):
+                while conn.poll():
+                    msg = conn.recv()
+                    if msg == "stop":
+                        stopped = True
+                        break
+                    gamma = msg
+                if stopped:
+                    break
+                conn.send((key, gamma, crossing_frequencies(*loop, gamma, rtol)))
+            while not stopped:
+                stopped = conn.recv() == "stop"
+            conn.send("done")
+
+
 def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
-                  fallback=None, rtol: float = 1e-6, max_iter: int = 30) -> CertifiedMax:
+                  fallback=None, rtol: float = 1e-6, max_iter: int = 30,
+                  worker: LevelSetWorker | None = None) -> CertifiedMax:
     """``max_i ||T_i||_inf`` over stable closed loops, certified to a relative ``tol``.
 
     Parameters
@@ -122,6 +232,9 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
         as a crossing.
     max_iter : int
         Level-set iterations per loop before the fallback takes over.
+    worker : LevelSetWorker, optional
+        Runs part of the level-set tests in a second process; the result is the same, bit for
+        bit, as without it.
 
     Returns
     -------
@@ -150,10 +263,25 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
 
     if L >= bound:
         return result(True)
-    for i in np.argsort(-lower):
-        i = int(i)
+    order = [int(i) for i in np.argsort(-lower)]
+    if worker is not None and m > 2:
+        # the loops after the first, from the far end; the worker hears of every new level
+        worker.start(order[:0:-1], [loops[j] for j in order[:0:-1]], L * (1.0 + 2.0 * tol), rtol)
+
+    def crossings(i, level):
+        if worker is not None:
+            done, cr = worker.take(i, level)
+            if done:
+                return cr
+        return crossing_frequencies(*loops[i], level, rtol)
+
+    def raised():
+        if worker is not None:
+            worker.level(L * (1.0 + 2.0 * tol))
+
+    for i in order:
         for _ in range(max_iter):
-            cr = crossing_frequencies(*loops[i], L * (1.0 + 2.0 * tol), rtol)
+            cr = crossings(i, L * (1.0 + 2.0 * tol))
             if cr is not None and cr.size == 0:
                 break                               # certified: ||T_i|| < (1 + 2 tol) L
             best = (-np.inf, np.nan)
@@ -173,11 +301,13 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
                     lower[i], freqs[i] = best
                 if best[0] > L:
                     L, imax = best[0], i
+                    raised()
                 break
             lower[i], freqs[i] = best
             L, imax = best[0], i
             if L >= bound:
                 return result(True)
+            raised()
         else:
             g, w = fallback(*loops[i], tol)
             fallbacks += 1
@@ -185,6 +315,7 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
                 lower[i], freqs[i] = float(g), float(w)
             if g > L:
                 L, imax = float(g), i
+                raised()
         if L >= bound:
             return result(True)
     return result(False)
