@@ -163,65 +163,23 @@ def map_io(r: Realization, out_map=None, in_map=None) -> Realization:
 
 
 def frequency_response(r: Realization, omega: np.ndarray) -> np.ndarray:
-    """``C (sI - A)^-1 B + D`` at ``s = j omega`` (or ``z = exp(j omega dt)``), shape (n_freq, p, m).
-
-    Where ``A`` has a well-conditioned eigenvector basis ``V`` (condition number below 1e8, the
-    usual case of a modal model), ``G(s) = (C V) diag(1 / (s - lambda_i)) (V^-1 B) + D``: O(n) per
-    frequency and input/output pair instead of a linear solve (about 10x faster than one SLICOT
-    TB05AD call per frequency on a 36-state system at 25 600 frequencies). That result is checked
-    against the direct solve at the frequencies nearest the least damped poles and at the ends;
-    if any differs by more than 1e-9 relative to the response's size there, or ``V`` is
-    ill-conditioned (a nearly defective ``A``), every frequency is evaluated by the direct solve
-    ``C (sI - H)^-1 Q^T B`` in the Hessenberg form ``A = Q H Q^T``.
-    """
+    """``C (sI - A)^-1 B + D`` at ``s = j omega`` (or ``z = exp(j omega dt)``), shape (n_freq, p, m)."""
     omega = np.asarray(omega, dtype=float).ravel()
     p, m = r.D.shape
     out = np.broadcast_to(r.D.astype(complex), (omega.size, p, m)).copy()
-    if r.nx == 0 or p == 0 or m == 0 or omega.size == 0:
+    if r.nx == 0 or p == 0 or m == 0:
         return out
     s = np.exp(1j * omega * r.dt) if r.dt else 1j * omega
-    fast = _modal_response(r, s)
-    if fast is not None:
-        lam = fast[1]
-        # the check points: the frequencies nearest each of the (up to) eight poles closest to the
-        # evaluation contour, and the two ends
-        dist = np.abs(s[:, None] - lam[None, :])
-        near = np.argsort(dist.min(axis=0))[:8]
-        idx = np.unique(np.r_[0, omega.size - 1, np.argmin(dist[:, near], axis=0)])
-        ref = out[idx] + _solved_response(r, s[idx])
-        got = out[idx] + fast[0][idx]
-        scale = np.maximum(np.abs(ref).max(axis=(1, 2)), 1e-300)
-        if np.all(np.abs(got - ref).max(axis=(1, 2)) <= 1e-9 * scale):
-            return out + fast[0]
-    return out + _solved_response(r, s)
-
-
-def _modal_response(r: Realization, s: np.ndarray):
-    """``(C V diag(1/(s - lambda)) V^-1 B, lambda)``, or None where V is ill-conditioned."""
-    lam, V = np.linalg.eig(r.A)
-    if not np.all(np.isfinite(lam)) or np.linalg.cond(V) > 1e8:
-        return None
-    Vb = np.linalg.solve(V, r.B)
-    Cv = r.C @ V
-    resp = np.empty((s.size, r.C.shape[0], r.B.shape[1]), dtype=complex)
-    chunk = max(1, int(2e6 // max(1, lam.size)))
-    for k in range(0, s.size, chunk):
-        inv = 1.0 / (s[k:k + chunk, None] - lam[None, :])
-        resp[k:k + chunk] = np.einsum("pn,fn,nm->fpm", Cv, inv, Vb, optimize=True)
-    return resp, lam
-
-
-def _solved_response(r: Realization, s: np.ndarray) -> np.ndarray:
-    """``C (sI - A)^-1 B`` by batched dense solves in Hessenberg coordinates."""
-    n, m = r.nx, r.B.shape[1]
+    # Hessenberg form makes each solve O(n^2) in principle; batched dense solves in chunks are
+    # simpler and fast for the sizes met here (a few hundred states).
     H, Q = sla.hessenberg(r.A, calc_q=True)
     Bq = Q.T @ r.B
     Cq = r.C @ Q
-    out = np.empty((s.size, r.C.shape[0], m), dtype=complex)
+    n = r.nx
     chunk = max(1, int(4e6 // (n * n)))
     eye = np.eye(n)
-    for k in range(0, s.size, chunk):
+    for k in range(0, omega.size, chunk):
         sk = s[k : k + chunk]
         X = np.linalg.solve(sk[:, None, None] * eye - H, np.broadcast_to(Bq, (sk.size, n, m)))
-        out[k : k + chunk] = Cq @ X
+        out[k : k + chunk] += Cq @ X
     return out

@@ -1,4 +1,4 @@
-"""The realisation's frequency response against SLICOT's (python-control's TB05AD path), on the
+"""analysis.freqresp against SLICOT's (python-control's TB05AD path), on the
 systems where a modal evaluation goes wrong if unchecked: lightly damped poles evaluated at their
 resonance, a defective state matrix (a Jordan block), a non-normal cascade, discrete time."""
 
@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from flexreshape.analysis import freqresp
+from flexreshape.analysis.freqresp import _modal_response
 from flexreshape.uncertain import _realization as R
 
 
@@ -15,7 +17,7 @@ def _reference(sys, w):
 
 
 def _ours(sys, w):
-    return R.frequency_response(R.Realization(sys.A, sys.B, sys.C, sys.D, sys.dt or 0.0), w)
+    return freqresp(sys, w)
 
 
 def _rel(a, b):
@@ -44,7 +46,7 @@ def test_lightly_damped_modes_at_their_resonance():
 def test_a_defective_state_matrix_falls_back_to_the_solve():
     A = -np.eye(6) + np.diag(np.ones(5), 1)  # one Jordan block: no eigenvector basis
     sys = control.ss(A, np.ones((6, 1)), np.arange(1.0, 7.0)[None, :], 0.0)
-    assert R._modal_response(R.Realization(A, sys.B, sys.C, sys.D, 0.0), 1j * np.ones(1)) is None
+    assert _modal_response(R.Realization(A, sys.B, sys.C, sys.D, 0.0), 1j * np.ones(1)) is None
     w = np.geomspace(1e-3, 1e3, 300)
     assert _rel(_ours(sys, w), _reference(sys, w)) < 1e-10
 
@@ -60,7 +62,6 @@ def test_a_non_normal_cascade_and_discrete_time():
 
 
 def test_the_public_freqresp_takes_python_control_systems():
-    from flexreshape.analysis import freqresp
     from flexreshape.errors import ArgumentError
 
     G = control.tf([1.0, 2.0], [1.0, 0.02, 100.0])
