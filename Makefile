@@ -26,11 +26,11 @@ quick: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/flexreshape reproduce --quick --out $(OUT)-quick
 
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 -q -m "not extended"
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup -q -m "not extended"
 
 # Everything, including the tests marked extended; run before an issue is resolved.
 test-all: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 -q
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup -q
 
 # The falsification harness (tests/falsify) at FALSIFY_SCALE times its make-test size, with a fresh
 # random seed, and a table of what it tried (cases per function, the closest call).
@@ -38,7 +38,7 @@ FALSIFY_SCALE ?= 40
 falsify: $(STAMP)
 	rm -rf .falsify-log
 	FLEXRESHAPE_FALSIFY_SCALE=$(FALSIFY_SCALE) FLEXRESHAPE_FALSIFY_LOG=$(CURDIR)/.falsify-log \
-		MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 -q tests/falsify
+		MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 --dist loadgroup -q tests/falsify
 	$(BIN)/python tests/falsify/summary.py .falsify-log
 
 bench: $(STAMP)

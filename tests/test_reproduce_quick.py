@@ -26,6 +26,9 @@ from flexreshape.runtime import TustinExactController, load_controller_json
 from flexreshape.stages import reproduce
 from runtime.c_library import load_controller_library, new_state
 
+# the module fixture runs once per xdist worker: keep its tests on one (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("quick_reproduce")
+
 # design.md §3, "summary.json keys"
 REQUIRED = ("modes_hz", "fit_nrmse", "gexp_order", "gamma", "gamma_per_alpha", "controller_order",
             "mu_peak_upper", "mu_peak_lower", "stability_margin", "settling_ratio", "control_rms_v",

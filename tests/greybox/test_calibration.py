@@ -19,6 +19,9 @@ from flexreshape.structure.greybox import (
 )
 from flexreshape.uncertain import UComplex, hstack
 
+# the module fixture runs once per xdist worker: keep its tests on one (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("greybox_calibration")
+
 # A representable case: G_exp is G_sys at these values plus a small additive uncertainty, so the
 # truth is known exactly in G_sys's own parametrisation.
 TRUTH = {"E": CALIBRATED.E * 0.97, "m_L": CALIBRATED.m_L * 1.03, "k2": CALIBRATED.k2 * 0.96,

@@ -18,6 +18,9 @@ from flexreshape.structure.greybox import (
 )
 from flexreshape.uncertain import UComplex, UReal, hstack
 
+# the module fixture runs once per xdist worker: keep its tests on one (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("greybox_module")
+
 TRUE = {"E": CALIBRATED.E * 1.04, "k1": CALIBRATED.k1 * 0.97, "c2": CALIBRATED.c2 * 1.05}
 
 

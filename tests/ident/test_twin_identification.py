@@ -23,6 +23,9 @@ from flexreshape.ident.modal import balanced_reduction, frequency_response, moda
 from flexreshape.ident.uncertainty import discrepancy_curve
 from flexreshape.ident.vector_fit import nrmse
 
+# the module fixture runs once per xdist worker: keep its tests on one (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("twin_identification")
+
 testbed = pytest.importorskip("flexreshape.testbed")
 
 
