@@ -108,6 +108,7 @@ def test_map_tasks_on_dask_keeps_item_order(dask_client):
     assert map_tasks(operator.neg, range(20), dask_client) == [-k for k in range(20)]
 
 
+@pytest.mark.extended  # make test-all: the same pool path is covered by a cheaper test here
 def test_generator_seed_gives_the_same_chunks_everywhere(stack, pool):
     a = mu_bounds(stack, BLK, maxiter=60, chunk_size=4, seed=np.random.default_rng(5))
     b = mu_bounds(
@@ -159,10 +160,11 @@ def test_local_pool_hands_the_tasks_to_the_scheduler_named_by_the_environment(st
     _assert_identical(on_cluster, serial)
 
 
-def test_the_cli_refuses_a_scheduler_that_does_not_answer_before_running_anything(tmp_path, capsys):
+def test_the_cli_refuses_a_scheduler_that_does_not_answer_before_running_anything(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed", reason="dask.distributed is not installed")
     from flexreshape import cli
 
+    monkeypatch.setattr(cli, "SCHEDULER_TIMEOUT_S", 2)
     out = tmp_path / "run"
     rc = cli.main(["analyze", "--out", str(out), "--scheduler", "tcp://127.0.0.1:9"])
     err = capsys.readouterr().err

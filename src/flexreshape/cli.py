@@ -406,6 +406,9 @@ def _scheduler(p):
                    "this machine's process pool (FLEXRESHAPE_WORKERS processes, default one per core)")
 
 
+SCHEDULER_TIMEOUT_S = 15  # how long --scheduler waits for the scheduler to answer
+
+
 def _use_scheduler(address: str) -> None:
     """Check that a dask scheduler answers at ``address`` (before any stage runs) and make
     :func:`flexreshape.parallel.local_pool` use it."""
@@ -417,7 +420,7 @@ def _use_scheduler(address: str) -> None:
     except ImportError:
         raise CliError("--scheduler needs dask.distributed: pip install 'flexreshape[dask]'") from None
     try:
-        Client(address, timeout="15s", set_as_default=False).close()
+        Client(address, timeout=f"{SCHEDULER_TIMEOUT_S}s", set_as_default=False).close()
     except (OSError, ValueError, TypeError) as exc:
         raise CliError(f"--scheduler: no dask scheduler answers at {address!r} ({one_line(exc)})") from None
     os.environ[SCHEDULER_ENV] = address

@@ -90,6 +90,7 @@ def test_full_order_levels_with_two_workers_are_the_serial_ones(tuned_problem):
         assert np.array_equal(a, b, equal_nan=True)
 
 
+@pytest.mark.extended  # make test-all: the same pool path is covered by a cheaper test here
 def test_robust_phase_analyses_with_two_workers_are_the_serial_ones(tuned_problem):
     # the per-alpha tasks of limiting_blocks (acceptance_mu and the worst-case rounds run the
     # same coarse robust-stability analysis through forked_map)

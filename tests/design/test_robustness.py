@@ -311,6 +311,7 @@ def pool():
         yield ex
 
 
+@pytest.mark.extended  # make test-all: the same pool path is covered by a cheaper test here
 def test_stability_sweep_in_a_process_pool_equals_the_serial_sweep(loops, sweep, pool):
     import dataclasses
 
