@@ -87,8 +87,8 @@ def loop_sensitivity(G_yu, K) -> tuple[control.StateSpace, control.StateSpace]:
     DimensionError
         Sizes that do not make a scalar loop.
     """
-    G = _check_statespace(G_yu, "loop_sensitivity", "G_yu", allow_static=True)
-    K = _check_statespace(K, "loop_sensitivity", "K", allow_static=True)
+    G = _check_statespace(G_yu, "G_yu", allow_static=True)
+    K = _check_statespace(K, "K", allow_static=True)
     if G.noutputs != 1 or K.ninputs != 1 or K.noutputs != G.ninputs:
         raise DimensionError(f"needs G_yu 1 x n_u and K n_u x 1, got G_yu "
                          f"{G.noutputs}x{G.ninputs} and K {K.noutputs}x{K.ninputs}")
@@ -144,7 +144,7 @@ def bode_sensitivity_integral(L, *, rtol: float = 1e-8) -> BodeIntegral:
     J. S. Freudenberg and D. P. Looze, IEEE TAC 30 (1985) 555-565; S. Skogestad and
     I. Postlethwaite, *Multivariable Feedback Control*, 2nd ed., Thm. 5.3.
     """
-    L = _check_statespace(L, "bode_sensitivity_integral", "L", allow_static=True)
+    L = _check_statespace(L, "L", allow_static=True)
     if (L.ninputs, L.noutputs) != (1, 1):
         raise DimensionError(f"L must be SISO, got {L.noutputs}x{L.ninputs}")
     if L.D[0, 0] != 0.0 or L.nstates == 0:
@@ -277,8 +277,8 @@ def sensitivity_bounds(G_yu, H, weights: DesignWeights, omega_rad_s, *, gamma: f
     ----------
     Paper §3.2 item 2, eqs. (30)-(35).
     """
-    G = _check_statespace(G_yu, "sensitivity_bounds", "G_yu", allow_static=True)
-    Hs = _check_statespace(H, "sensitivity_bounds", "H", allow_static=True)
+    G = _check_statespace(G_yu, "G_yu", allow_static=True)
+    Hs = _check_statespace(H, "H", allow_static=True)
     if not isinstance(weights, DesignWeights):
         raise TypeError(f"weights must be a DesignWeights, got {type(weights).__name__}")
     if G.noutputs != 1 or (Hs.noutputs, Hs.ninputs) != (G.noutputs, G.ninputs):

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from flexreshape.errors import ArgumentError
 from flexreshape.ident.modal import ModalForm, modal_form
 from flexreshape.uncertain import UncertainSystem, UReal, uss
 
@@ -41,20 +42,20 @@ __all__ = [
 ]
 
 
-def _check_statespace(sys, who, arg, *, allow_static=False):
-    """A finite continuous-time StateSpace (a TransferFunction is converted), or a clear error."""
+def _check_statespace(sys, arg, *, allow_static=False):
+    """A finite continuous-time StateSpace (a TransferFunction is converted), or an error naming the
+    argument ``arg``."""
     if isinstance(sys, control.TransferFunction):
         sys = control.ss(sys)
     if not isinstance(sys, control.StateSpace):
-        raise TypeError(f"{who}: {arg} must be a control.StateSpace or TransferFunction, "
-                        f"got {type(sys).__name__}")
+        raise TypeError(f"{arg} must be a control.StateSpace or TransferFunction, got {type(sys).__name__}")
     if not control.isctime(sys):
-        raise ValueError(f"{who}: {arg} must be continuous-time, got dt={sys.dt}")
+        raise ArgumentError(f"{arg} must be continuous-time, got dt={sys.dt}")
     for name in "ABCD":
         if not np.all(np.isfinite(getattr(sys, name))):
-            raise ValueError(f"{who}: {arg}.{name} contains NaN or Inf")
+            raise ArgumentError(f"{arg}.{name} contains NaN or Inf")
     if sys.nstates == 0 and not allow_static:
-        raise ValueError(f"{who}: {arg} must have at least one state, got a static gain")
+        raise ArgumentError(f"{arg} must have at least one state, got a static gain")
     return sys
 
 
@@ -317,7 +318,7 @@ def reference_model(G_yu, targets: Sequence[ModeTarget] | None = None, *, f_max_
     ----------
     Paper §3.1 item 3, eq. (22), Fig. 11.
     """
-    G_yu = _check_statespace(G_yu, "reference_model", "G_yu")
+    G_yu = _check_statespace(G_yu, "G_yu")
     if not (np.isfinite(f_max_hz) and f_max_hz > 0):
         raise ValueError(f"reference_model: f_max_hz must be positive and finite, got {f_max_hz!r}")
     if np.max(np.linalg.eigvals(G_yu.A).real) >= 0:
