@@ -39,7 +39,7 @@ from scipy import stats
 from flexreshape.analysis import freqresp
 from flexreshape.errors import ArgumentError
 
-from .frf import ClosedLoopFRF
+from .frf import ClosedLoopFRF, _check_comparison
 
 __all__ = [
     "BandCoverage",
@@ -177,16 +177,7 @@ class FrfErrorDecomposition:
 
 def _selection(measured, predicted, channel, f_range_hz, coherence_min, confidence):
     """Checked arguments and the compared points: (mask on measured.f_hz, dB interpolator, rho)."""
-    from .prediction import PredictedResponse
-
-    if not isinstance(measured, ClosedLoopFRF):
-        raise TypeError(f"measured must be a ClosedLoopFRF, got {type(measured).__name__}")
-    if not isinstance(predicted, PredictedResponse):
-        raise TypeError(f"predicted must be a PredictedResponse, got {type(predicted).__name__}")
-    if channel not in (0, 1) or isinstance(channel, bool):
-        raise ArgumentError(f"channel must be 0 or 1, got {channel!r}")
-    if not 0 <= coherence_min <= 1:
-        raise ArgumentError(f"coherence_min must lie in [0, 1], got {coherence_min!r}")
+    _check_comparison(measured, predicted, channel, coherence_min)
     try:
         lo, hi = (float(v) for v in f_range_hz)
     except (TypeError, ValueError):

@@ -153,6 +153,20 @@ class FrfAgreement:
     tolerance_db: float
 
 
+def _check_comparison(measured, predicted, channel, coherence_min) -> None:
+    """The arguments shared by the comparisons of a measured FRF with a prediction, or an error."""
+    from .prediction import PredictedResponse
+
+    if not isinstance(measured, ClosedLoopFRF):
+        raise TypeError(f"measured must be a ClosedLoopFRF, got {type(measured).__name__}")
+    if not isinstance(predicted, PredictedResponse):
+        raise TypeError(f"predicted must be a PredictedResponse, got {type(predicted).__name__}")
+    if channel not in (0, 1) or isinstance(channel, bool):
+        raise ArgumentError(f"channel must be 0 or 1, got {channel!r}")
+    if not 0 <= coherence_min <= 1:
+        raise ArgumentError(f"coherence_min must lie in [0, 1], got {coherence_min!r}")
+
+
 def frf_agreement(measured: ClosedLoopFRF, predicted, *, channel: int = 0, coherence_min: float = 0.9,
                   tolerance_db: float = 0.5) -> FrfAgreement:
     """Compare a measured closed-loop FRF with a prediction where the coherence is high.
@@ -183,16 +197,7 @@ def frf_agreement(measured: ClosedLoopFRF, predicted, *, channel: int = 0, coher
     ----------
     Paper §4.2 ("excellent agreement between experiment and theoretical prediction").
     """
-    from .prediction import PredictedResponse
-
-    if not isinstance(measured, ClosedLoopFRF):
-        raise TypeError(f"measured must be a ClosedLoopFRF, got {type(measured).__name__}")
-    if not isinstance(predicted, PredictedResponse):
-        raise TypeError(f"predicted must be a PredictedResponse, got {type(predicted).__name__}")
-    if channel not in (0, 1) or isinstance(channel, bool):
-        raise ArgumentError(f"channel must be 0 or 1, got {channel!r}")
-    if not 0 <= coherence_min <= 1:
-        raise ArgumentError(f"coherence_min must lie in [0, 1], got {coherence_min!r}")
+    _check_comparison(measured, predicted, channel, coherence_min)
     fp = predicted.f_hz
     ok = (measured.f_hz >= max(fp.min(), 1e-12)) & (measured.f_hz <= fp.max()) \
         & (measured.coherence[:, channel] >= coherence_min)
