@@ -269,6 +269,11 @@ def _certify_cover(usys, sweep, real, dt, omega, nz, nw, floor):
         ivs = _cover(real, dt, omega, sweep.up, sweep.scalings, beta, sweep.stack)
         return ivs + lipschitz(range(len(sweep.nu)), _gaps(ivs, np.inf))
 
+    def cover(sub):
+        """The intervals certified around the points ``sub`` at the current level ``beta``."""
+        return _cover(real, dt, omega[sub], sweep.up[sub], lambda i: sweep.scalings(sub[i]), beta,
+                      [sweep.stack[i] for i in sub], witness=(np.asarray(sweep.nu), sweep.stack))
+
     beta = (1 + INTERVAL_INFLATION) * max(sweep.up.max(), floor)
     intervals = cover_all()
     tried = set()
@@ -293,31 +298,11 @@ def _certify_cover(usys, sweep, real, dt, omega, nz, nw, floor):
             # interval at the new level may close it) are certified again, at the new level.
             beta = (1 + INTERVAL_INFLATION) * max(sweep.up.max(), floor)
             sub = _around_gaps(np.asarray(sweep.nu), _gaps(intervals, np.inf))
-            nus = np.asarray(sweep.nu)
             if sub.size:
-                intervals += _cover(
-                    real,
-                    dt,
-                    omega[sub],
-                    sweep.up[sub],
-                    lambda i, s=sub: sweep.scalings(s[i]),
-                    beta,
-                    [sweep.stack[i] for i in sub],
-                    witness=(nus, sweep.stack),
-                )
+                intervals += cover(sub)
                 intervals += lipschitz(sub, _gaps(intervals, np.inf))
         else:
-            sub = np.array(idx)
-            intervals += _cover(
-                real,
-                dt,
-                omega[sub],
-                sweep.up[sub],
-                lambda i, s=sub: sweep.scalings(s[i]),
-                beta,
-                [sweep.stack[i] for i in sub],
-                witness=(np.asarray(sweep.nu), sweep.stack),
-            )
+            intervals += cover(np.array(idx))
             intervals += lipschitz(idx, _gaps(intervals, np.inf))
 
 
