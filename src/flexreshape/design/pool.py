@@ -17,6 +17,7 @@ import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import signal
+from contextlib import contextmanager
 
 from flexreshape.parallel import map_tasks
 
@@ -67,25 +68,8 @@ def forked_map(func, items, inputs: dict, workers: int | None = None) -> list:
     n = default_workers() if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"forked_map: workers must be a positive integer, got {workers!r}")
-    n = min(n, len(items))
-    saved = dict(_SHARED)
-    _SHARED.update(inputs)
-    try:
-        if n <= 1 or "fork" not in mp.get_all_start_methods():
-            return map_tasks(func, items)
-        ex = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"),
-                                    initializer=_ignore_sigint)
-        try:
-            out = map_tasks(func, items, ex)
-        except BaseException:
-            # Ctrl-C or a failed task: the tasks not started are dropped, not waited for
-            ex.shutdown(wait=False, cancel_futures=True)
-            raise
-        ex.shutdown()
-        return out
-    finally:
-        _SHARED.clear()
-        _SHARED.update(saved)
+    with _forked_pool(inputs, min(n, len(items))) as ex:
+        return map_tasks(func, items, ex)
 
 
 def forked_chain(first, then, items, inputs: dict, workers: int | None = None) -> list:
@@ -98,25 +82,36 @@ def forked_chain(first, then, items, inputs: dict, workers: int | None = None) -
     n = default_workers() if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"forked_chain: workers must be a positive integer, got {workers!r}")
+    with _forked_pool(inputs, min(n, 2 * len(items))) as ex:
+        if ex is None:
+            return [then(item, first(item)) for item in items]
+        firsts = {ex.submit(first, item): k for k, item in enumerate(items)}
+        seconds = {}
+        for f in cf.as_completed(firsts):
+            k = firsts[f]
+            seconds[k] = ex.submit(then, items[k], f.result())
+        return [seconds[k].result() for k in range(len(items))]
+
+
+@contextmanager
+def _forked_pool(inputs: dict, n: int):
+    """``inputs`` readable through :func:`shared` for the block, and a fork pool of ``n`` processes
+    (None for one process or where ``fork`` is missing). On Ctrl-C or a failed task the tasks not
+    started are dropped, not waited for."""
     saved = dict(_SHARED)
     _SHARED.update(inputs)
     try:
-        if min(n, 2 * len(items)) <= 1 or "fork" not in mp.get_all_start_methods():
-            return [then(item, first(item)) for item in items]
-        ex = cf.ProcessPoolExecutor(max_workers=min(n, 2 * len(items)),
-                                    mp_context=mp.get_context("fork"), initializer=_ignore_sigint)
+        if n <= 1 or "fork" not in mp.get_all_start_methods():
+            yield None
+            return
+        ex = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"),
+                                    initializer=_ignore_sigint)
         try:
-            firsts = {ex.submit(first, item): k for k, item in enumerate(items)}
-            seconds = {}
-            for f in cf.as_completed(firsts):
-                k = firsts[f]
-                seconds[k] = ex.submit(then, items[k], f.result())
-            out = [seconds[k].result() for k in range(len(items))]
+            yield ex
         except BaseException:
             ex.shutdown(wait=False, cancel_futures=True)
             raise
         ex.shutdown()
-        return out
     finally:
         _SHARED.clear()
         _SHARED.update(saved)
