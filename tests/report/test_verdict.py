@@ -126,3 +126,20 @@ def test_format_verdicts_is_one_row_per_verdict_and_ends_with_the_verdict_line()
 def test_verdicts_refuses_what_is_not_a_summary():
     with pytest.raises(TypeError, match="summary"):
         verdicts([1, 2])
+
+
+def test_band_verdict_states_the_certified_limit_and_the_epsilon_floor():
+    run = {**PAPER_RUN,
+           "frf_band_coverage_gexp": {"1.0": [{"channel": 0, "fraction_in_band": 0.40},
+                                              {"channel": 1, "fraction_in_band": 0.60}]},
+           "frf_band_epsilon_floor_gexp": {"1.0": [{"floor": 0.2, "max_fraction": [0.62, 0.8, 0.97]},
+                                                   {"floor": 0.15, "max_fraction": [0.71, 0.96]}]}}
+    v = _one(run, "frf_band_coverage_gexp")
+    assert v.met is False and v.value == 0.40
+    assert "no member of the set explains more than 62%" in v.note
+    assert "unreachable" in v.note and "epsilon > 0.2" in v.note
+    # an outer fraction at or above the requirement claims nothing unreachable
+    run["frf_band_epsilon_floor_gexp"] = {"1.0": [{"floor": 0.0, "max_fraction": [0.97]},
+                                                  {"floor": 0.0, "max_fraction": [0.99]}]}
+    note = _one(run, "frf_band_coverage_gexp").note
+    assert "unreachable" not in note and "more than 97%" in note and "needs epsilon" not in note

@@ -1,5 +1,7 @@
-"""Analysis: H-infinity norm, structured singular value bounds, robust stability, worst-case gain."""
+"""Analysis: H-infinity norm, structured singular value bounds, robust stability, worst-case gain,
+certified radii of uncertain frequency responses."""
 
+from flexreshape.analysis.deviation import DeviationBound
 from flexreshape.analysis.freqresp import freqresp
 from flexreshape.analysis.hinf import HinfPeaks, hinf_norm, hinf_peaks
 from flexreshape.analysis.mu import MuBounds, mu_bounds
@@ -8,6 +10,7 @@ from flexreshape.analysis.sensitivity import MarginSensitivity, margin_sensitivi
 from flexreshape.analysis.worst_case import WorstCaseGain, worst_case_gain
 
 __all__ = [
+    "DeviationBound",
     "HinfPeaks",
     "MarginSensitivity",
     "MuBounds",

@@ -186,19 +186,42 @@ FRF_BAND_MIN = 0.95  # the fraction of coherent points whose measured FRF lies i
 
 def _frf_band(summary, quick):
     raw = summary.get("frf_band_coverage_gexp")
-    worst, where = None, ""
+    worst, where, outer = None, "", None
     if isinstance(raw, dict):
         for alpha, rows in raw.items():
             for row in rows if isinstance(rows, list) else ():
                 v = _number(row.get("fraction_in_band")) if isinstance(row, dict) else None
                 if v is not None and (worst is None or v < worst):
                     worst, where = v, f" (alpha {alpha}, r{{{int(row.get('channel', 0)) + 1}}})"
+    floor, outer = _certified_band(summary)
+    note = ""
+    if worst is not None:
+        note = ("smallest fraction over alphas and channels of the coherent points whose 95 % interval "
+                "meets the sampled band of G_exp's epsilon-set")
+        if outer is not None:
+            note += f"; certified: no member of the set explains more than {outer:.0%} of them"
+            if outer < FRF_BAND_MIN:
+                note += " (unreachable with this model at this epsilon)"
+            if floor:
+                note += f"; {FRF_BAND_MIN:.0%} needs epsilon > {floor:g}"
+        note += " (docs/validation.md)"
     return _verdict("closed-loop FRFs in the predicted band, 5-80 Hz", raw, worst,
                     f"{worst:.0%} of points{where}" if worst is not None else "", "excellent agreement",
-                    f">= {FRF_BAND_MIN:.0%}", lambda v: v >= FRF_BAND_MIN,
-                    note="smallest fraction over alphas and channels of the coherent points whose 95 % "
-                         "interval meets the band of G_exp's epsilon-set (docs/validation.md)"
-                    if worst is not None else "", figure="16", key="frf_band_coverage_gexp", quick=quick)
+                    f">= {FRF_BAND_MIN:.0%}", lambda v: v >= FRF_BAND_MIN, note=note, figure="16",
+                    key="frf_band_coverage_gexp", quick=quick)
+
+
+def _certified_band(summary):
+    """(largest epsilon floor, smallest certified fraction at the first epsilon) over alphas and
+    channels of ``frf_band_epsilon_floor_gexp``; None for what is absent."""
+    raw = summary.get("frf_band_epsilon_floor_gexp")
+    rows = [row for rows in raw.values() if isinstance(rows, list) for row in rows
+            if isinstance(row, dict)] if isinstance(raw, dict) else []
+    floors = [f for f in (_number(r.get("floor")) for r in rows) if f is not None]
+    firsts = [_number(r["max_fraction"][0]) for r in rows
+              if isinstance(r.get("max_fraction"), (list, tuple)) and r["max_fraction"]]
+    firsts = [f for f in firsts if f is not None]
+    return (max(floors) if floors else None), (min(firsts) if firsts else None)
 
 
 def _rms(summary, quick, key, quantity):

@@ -8,7 +8,10 @@ Application layer above ``testbed``, ``ident``, ``runtime`` and ``design``; noth
 - ``closed_loop_frf``: H1 FRFs r{i} -> y with coherence (ident's Welch estimates);
   ``predicted_closed_loop``: nominal and uncertain (epsilon-scaled samples) r -> y of a model;
   ``frf_band_coverage``: the measured FRF within the predicted band, widened by its confidence
-  interval; ``frf_error_decomposition``: estimator and model errors against the twin's exact loop.
+  interval, and within the certified outer band of the whole epsilon-set (``certified_band_radius``,
+  from ``closed_loop_lft``); ``epsilon_floor``: the uncertainty scale below which no band can hold
+  95 % of the points; ``frf_error_decomposition``: estimator and model errors against the twin's
+  exact loop.
 - ``measured_control_spectrum`` / ``predicted_control_spectrum``: ASD and CRMS of the control signals.
 - ``sine_release_experiment``, ``decay_fit``, ``settling_ratio``: Fig. 19 and the settling-time ratio.
 - ``run_validation``: all of the above in one call (what a pipeline stage runs).
@@ -18,7 +21,9 @@ Application layer above ``testbed``, ``ident``, ``runtime`` and ``design``; noth
 
 from .band import (
     BandCoverage,
+    EpsilonFloor,
     FrfErrorDecomposition,
+    epsilon_floor,
     frf_band_coverage,
     frf_error_decomposition,
     gain_confidence_halfwidth,
@@ -34,7 +39,14 @@ from .experiments import (
     run_closed_loop,
 )
 from .frf import ClosedLoopFRF, FrfAgreement, closed_loop_frf, frf_agreement
-from .prediction import PredictedResponse, loop_responses, predicted_closed_loop, scale_uncertainty
+from .prediction import (
+    PredictedResponse,
+    certified_band_radius,
+    closed_loop_lft,
+    loop_responses,
+    predicted_closed_loop,
+    scale_uncertainty,
+)
 from .release import SineRelease, release_fits, release_settling_ratio, sine_release_experiment
 from .run import ValidationRun, run_validation
 from .settling import DecayFit, decay_fit, settling_ratio
@@ -54,5 +66,6 @@ __all__ = [
     "predicted_closed_loop", "predicted_control_spectrum", "reference_psd", "release_fits",
     "release_settling_ratio", "run_closed_loop", "run_validation", "ValidationRun", "scale_uncertainty", "settling_ratio",
     "sine_release_experiment", "BandCoverage", "FrfErrorDecomposition", "frf_band_coverage",
-    "frf_error_decomposition", "gain_confidence_halfwidth", "true_closed_loops",
+    "frf_error_decomposition", "gain_confidence_halfwidth", "true_closed_loops", "EpsilonFloor",
+    "epsilon_floor", "certified_band_radius", "closed_loop_lft",
 ]

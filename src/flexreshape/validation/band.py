@@ -43,6 +43,8 @@ from .frf import ClosedLoopFRF, _check_comparison
 
 __all__ = [
     "BandCoverage",
+    "EpsilonFloor",
+    "epsilon_floor",
     "FrfErrorDecomposition",
     "gain_confidence_halfwidth",
     "frf_band_coverage",
@@ -119,6 +121,12 @@ class BandCoverage:
         Median of 20 log10(1 + rho), the confidence half-width (dB).
     median_band_width_db : float
         Median of 20 log10(max / min), the width of the band (dB).
+    fraction_in_outer_band : float or None
+        Fraction of the points whose interval meets the certified outer band: an upper bound on
+        the fraction that any band of the epsilon-set can hold (None without
+        ``predicted.T_ry_radius``, or where the measured points are not the predicted frequencies).
+    median_outer_band_width_db : float or None
+        Median width of the outer band (dB; inf where its lower edge is 0).
     """
 
     channel: int
@@ -132,6 +140,8 @@ class BandCoverage:
     fraction_within_0p5db_of_nominal: float
     median_halfwidth_db: float
     median_band_width_db: float
+    fraction_in_outer_band: float | None = None
+    median_outer_band_width_db: float | None = None
 
 
 @dataclass(frozen=True)
@@ -156,6 +166,9 @@ class FrfErrorDecomposition:
         |20 log10(|nominal| / |true|)|: the model's error, no measurement involved.
     truth_in_band : float
         Fraction of points where |true| lies in the predicted band [min, max].
+    truth_in_outer_band : float or None
+        Fraction of points where |true| lies in the certified outer band (None as in
+        :class:`BandCoverage`).
     """
 
     channel: int
@@ -173,6 +186,33 @@ class FrfErrorDecomposition:
     model_p95_db: float
     model_max_db: float
     truth_in_band: float
+    truth_in_outer_band: float | None = None
+
+
+@dataclass(frozen=True)
+class EpsilonFloor:
+    """The smallest uncertainty scale whose band could hold a given fraction of the measured points.
+
+    Attributes
+    ----------
+    channel : int
+    level : float
+        The fraction asked for (the requirement: 0.95).
+    epsilons : tuple of float
+        Scales tried, increasing.
+    max_fraction : tuple of float
+        For each, a certified upper bound on the fraction of the compared points whose confidence
+        interval meets the band of any member of that epsilon-set (the outer band's fraction).
+    floor : float
+        The largest tried epsilon whose bound is below ``level``: no uncertainty set scaled to
+        epsilon <= floor explains ``level`` of the points (0.0 if even the smallest one may).
+    """
+
+    channel: int
+    level: float
+    epsilons: tuple
+    max_fraction: tuple
+    floor: float
 
 
 def _selection(measured, predicted, channel, f_range_hz, coherence_min, confidence):
@@ -202,6 +242,26 @@ def _selection(measured, predicted, channel, f_range_hz, coherence_min, confiden
         return np.interp(logf, np.log(fp[pos]), 20 * np.log10(np.maximum(np.abs(g[pos]), 1e-300)))
 
     return ok, interp_db, rho, (lo, hi)
+
+
+def _on_grid(measured, predicted, ok):
+    """Indices into predicted.f_hz of the compared measured points, or None where they are not all
+    predicted frequencies (the outer band is certified only where it was computed)."""
+    fp, fm = predicted.f_hz, measured.f_hz[ok]
+    k = np.clip(np.searchsorted(fp, fm), 0, fp.size - 1)
+    k = np.where((k > 0) & (np.abs(fp[k - 1] - fm) < np.abs(fp[k] - fm)), k - 1, k)
+    if not np.all(np.abs(fp[k] - fm) <= 1e-9 * np.maximum(np.abs(fm), 1.0)):
+        return None
+    if predicted.T_ry_radius is not None and np.any(np.isnan(predicted.T_ry_radius[k])):
+        return None  # not computed there
+    return k
+
+
+def _outer_db(predicted, channel, k):
+    """The certified outer band in dB at predicted indices k (lower edge -inf where it is 0)."""
+    lo, hi = predicted.outer_band
+    with np.errstate(divide="ignore"):
+        return 20 * np.log10(lo[k, channel]), 20 * np.log10(hi[k, channel])
 
 
 def _band_db(predicted, channel, interp_db):
@@ -256,10 +316,16 @@ def frf_band_coverage(measured: ClosedLoopFRF, predicted, *, channel: int = 0, f
     inside = (hi_db >= bmin) & (lo_db <= bmax)
     meas_db = 20 * np.log10(np.maximum(gain, 1e-300))
     nominal = np.abs(meas_db - interp_db(predicted.T_ry[:, channel])) <= 0.5
+    outer = width = None
+    k = _on_grid(measured, predicted, ok) if predicted.T_ry_radius is not None else None
+    if k is not None:
+        olo, ohi = _outer_db(predicted, channel, k)
+        outer = float(np.mean((hi_db >= olo) & (lo_db <= ohi)))
+        width = float(np.median(ohi - olo))
     return BandCoverage(int(channel), rng_hz, float(coherence_min), float(confidence), float(predicted.epsilon),
                         int(predicted.T_ry_samples.shape[0]), int(ok.sum()), float(np.mean(inside)),
                         float(np.mean(nominal)), float(np.median(20 * np.log10(1 + rho))),
-                        float(np.median(bmax - bmin)))
+                        float(np.median(bmax - bmin)), outer, width)
 
 
 def frf_error_decomposition(measured: ClosedLoopFRF, predicted, T_true, *, channel: int = 0,
@@ -301,13 +367,104 @@ def frf_error_decomposition(measured: ClosedLoopFRF, predicted, T_true, *, chann
     lo_db, hi_db = _interval_db(gain, rho)
     bmin, bmax = _band_db(predicted, channel, interp_db)
     total, est, model = np.abs(meas_db - nom_db), np.abs(meas_db - true_db), np.abs(nom_db - true_db)
+    truth_outer = None
+    k = _on_grid(measured, predicted, ok) if predicted.T_ry_radius is not None else None
+    if k is not None:
+        olo, ohi = _outer_db(predicted, channel, k)
+        truth_outer = float(np.mean((true_db >= olo) & (true_db <= ohi)))
     return FrfErrorDecomposition(
         int(channel), rng_hz, float(coherence_min), float(confidence), int(ok.sum()),
         float(np.median(total)), float(np.percentile(total, 95)),
         float(np.median(est)), float(np.percentile(est, 95)), float(np.max(est)),
         float(np.mean((true_db >= lo_db) & (true_db <= hi_db))),
         float(np.median(model)), float(np.percentile(model, 95)), float(np.max(model)),
-        float(np.mean((true_db >= bmin) & (true_db <= bmax))))
+        float(np.mean((true_db >= bmin) & (true_db <= bmax))), truth_outer)
+
+
+def epsilon_floor(measured: ClosedLoopFRF, predicted, lft, blk, *, channel: int = 0, level: float = 0.95,
+                  epsilons=(0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.7, 1.0), f_range_hz=(5.0, 80.0),
+                  coherence_min: float = 0.9, confidence: float = 0.95) -> EpsilonFloor:
+    """How large the uncertainty set must at least be for its band to hold ``level`` of the points.
+
+    A compared point is held at epsilon when its confidence interval meets the band of some member
+    of the epsilon-set. The points whose interval meets ``predicted``'s sampled band are held at
+    every epsilon >= ``predicted.epsilon`` (the samples are members, and the sets are nested). For
+    each epsilon (increasing) the certified outer band (``analysis.DeviationBound``) is computed at
+    the points not held yet; a point it does not reach is held by no member, and a point held
+    stays held. The fraction held is thus an upper bound on what any band of that set can hold,
+    and it grows with epsilon, so every epsilon up to the returned ``floor`` falls short of
+    ``level``. The first entry, at the prediction's own epsilon, is the certified counterpart of
+    ``frf_band_coverage``'s sampled fraction.
+
+    Parameters
+    ----------
+    measured : ClosedLoopFRF
+    predicted : PredictedResponse
+        Its frequencies must contain the compared measured points.
+    lft : ndarray (len(predicted.f_hz), nz + 1, nw + 2) complex
+        The closed loop's LFT on predicted.f_hz (``prediction.closed_loop_lft``), Delta normalised.
+    blk : array_like
+        Its block structure (``UncertainSystem.blk``).
+    channel : int
+    level : float in (0, 1]
+    epsilons : sequence of float
+        Scales to try, increasing within [predicted.epsilon, 1].
+    f_range_hz, coherence_min, confidence
+        As :func:`frf_band_coverage`.
+
+    Returns
+    -------
+    EpsilonFloor
+
+    Raises
+    ------
+    TypeError, ArgumentError
+        As :func:`frf_band_coverage`; a bad level or epsilons; measured points that are not
+        predicted frequencies; an lft of another shape.
+
+    References
+    ----------
+    Paper §4.2 (the 10 % subset); module docstring; ``analysis.DeviationBound``.
+    """
+    from flexreshape.analysis import DeviationBound
+
+    ok, interp_db, rho, _ = _selection(measured, predicted, channel, f_range_hz, coherence_min, confidence)
+    lv = float(level)
+    if not 0.0 < lv <= 1.0:
+        raise ArgumentError(f"level must lie in (0, 1], got {level!r}")
+    eps = np.asarray(epsilons, dtype=float).ravel()
+    if eps.size == 0 or not np.all(np.isfinite(eps)) or eps[0] < predicted.epsilon or np.any(eps > 1) \
+            or np.any(np.diff(eps) <= 0):
+        raise ArgumentError(f"epsilons must increase within [predicted.epsilon = {predicted.epsilon:g}, 1], "
+                            f"got {epsilons!r}")
+    N = np.asarray(lft)
+    if N.ndim != 3 or N.shape[0] != predicted.f_hz.size:
+        raise ArgumentError(f"lft must be a stack over the {predicted.f_hz.size} predicted frequencies, "
+                            f"got shape {N.shape}")
+    k = _on_grid(measured, predicted, ok)
+    if k is None:
+        raise ArgumentError("the compared measured frequencies are not predicted.f_hz: the outer band "
+                            "is certified only where it is computed")
+    gain = np.abs(measured.frf[ok, channel])
+    lo_db, hi_db = _interval_db(gain, rho)
+    bmin, bmax = _band_db(predicted, channel, interp_db)
+    held = (hi_db >= bmin) & (lo_db <= bmax)
+    fractions, floor = [], 0.0
+    for e in eps:
+        todo = np.flatnonzero(~held)
+        if todo.size:
+            r = DeviationBound(N[k[todo]], blk).entry_radius(float(e), 0, channel)
+            g = np.abs(N[k[todo], -1, N.shape[2] - 2 + channel])
+            with np.errstate(divide="ignore"):
+                olo, ohi = 20 * np.log10(np.maximum(g - r, 0.0)), 20 * np.log10(g + r)
+            held[todo] = (hi_db[todo] >= olo) & (lo_db[todo] <= ohi)
+        frac = float(np.mean(held))
+        fractions.append(frac)
+        if frac < lv:
+            floor = float(e)
+        else:
+            break
+    return EpsilonFloor(int(channel), lv, tuple(float(e) for e in eps[: len(fractions)]), tuple(fractions), floor)
 
 
 def true_closed_loops(testbed, controller, alphas, f_hz, *, delay_samples: int = 1) -> dict:

@@ -21,7 +21,17 @@ The uncertain band: the plant's normalised uncertainty is scaled to ``sigma_max(
 (paper: epsilon = 0.1, "a reduced uncertainty subset scaled to 10 %") by ``UncertainSystem.scaled``,
 and ``UncertainSystem.sample`` draws instances (uniform real parameters, complex
 blocks as real norm-bounded all-pass systems, as MATLAB ``usample``). The band is the pointwise
-min/max gain over the nominal and the samples.
+min/max gain over the nominal and the samples: an inner estimate of the set's band.
+
+The certified outer band: at each frequency the closed loop is itself an LFT of Delta,
+
+    z = N11 w + N12 r,  y = N21 w + N22 r,  w = Delta z,
+    S0 = 1 / (1 - z^-d P22 K),  N11 = P11 + z^-d P12 K S0 P21,  N12 = P12 (I + z^-d K S0 P22),
+    N21 = S0 P21,  N22 = S0 P22 = T_ry,
+
+(P the plant's LFT, Delta channels first), and ``analysis.DeviationBound`` bounds |T_ry(Delta) -
+T_ry| by a radius r for every Delta of the epsilon-set (:func:`certified_band_radius`); every member
+of the set lies in [|T_ry| - r, |T_ry| + r].
 """
 
 from __future__ import annotations
@@ -31,13 +41,14 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from flexreshape.analysis import freqresp
+from flexreshape.analysis import DeviationBound, freqresp
 from flexreshape.errors import ArgumentError, DimensionError
 from flexreshape.uncertain import UncertainSystem
 
 from .controller import frozen_controller
 
-__all__ = ["PredictedResponse", "scale_uncertainty", "predicted_closed_loop", "loop_responses"]
+__all__ = ["PredictedResponse", "scale_uncertainty", "predicted_closed_loop", "loop_responses",
+           "closed_loop_lft", "certified_band_radius"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +73,10 @@ class PredictedResponse:
         r -> y of each sampled plant.
     stable : bool
         Whether the nominal sampled-data loop is stable (spectral radius below one).
+    T_ry_radius : ndarray (n_freq, 2) or None
+        Certified radius of |T_ry(Delta) - T_ry| over the whole epsilon-set
+        (:func:`certified_band_radius`), inf where robust stability is not proved; None if not
+        computed.
     """
 
     alpha: float
@@ -73,12 +88,22 @@ class PredictedResponse:
     T_ud: np.ndarray
     T_ry_samples: np.ndarray
     stable: bool
+    T_ry_radius: np.ndarray | None = None
 
     @property
     def gain_band(self) -> tuple[np.ndarray, np.ndarray]:
         """Pointwise (min, max) of |T_ry| over the nominal and the samples, each (n_freq, 2)."""
         g = np.abs(np.concatenate([self.T_ry[None], self.T_ry_samples]))
         return g.min(axis=0), g.max(axis=0)
+
+    @property
+    def outer_band(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Certified (lower, upper) gains, each (n_freq, 2): every member of the epsilon-set has
+        lower <= |T_ry| <= upper; None without ``T_ry_radius``."""
+        if self.T_ry_radius is None:
+            return None
+        g = np.abs(self.T_ry)
+        return np.maximum(g - self.T_ry_radius, 0.0), g + self.T_ry_radius
 
 
 def scale_uncertainty(G: UncertainSystem, epsilon: float) -> UncertainSystem:
@@ -236,3 +261,117 @@ def predicted_closed_loop(plant, controller, alpha: float, f_hz, *, epsilon: flo
     band = np.array(band) if band else np.zeros((0, f.size, 2), complex)
     rho = _physical_loop_radius(nominal, K, int(delay_samples))
     return PredictedResponse(float(alpha), f, float(epsilon), T_ry, S, T_ur, T_ud, band, bool(rho < 1.0))
+
+
+def closed_loop_lft(plant: UncertainSystem, controller, alpha: float, f_hz, *, delay_samples: int = 1,
+                    plant_lft=None) -> np.ndarray:
+    """The closed loop r -> y as an LFT of the plant's Delta at each frequency, at a frozen alpha.
+
+    The plant is taken as the sampled loop sees it in ``plant_response="sampled"`` mode (G_exp: a
+    continuous fit of sampled FRFs evaluated at j w; a discrete plant at z).
+
+    Parameters
+    ----------
+    plant : UncertainSystem
+        Plant from the coil voltages [u1, u2] (V) to y (rad), Delta normalised (``scaled`` first
+        for a smaller set).
+    controller : see :func:`~flexreshape.validation.controller.frozen_controller`
+    alpha : float
+    f_hz : array_like (n_freq,)
+        Frequencies (Hz), within the controller's Nyquist frequency.
+    delay_samples : int
+        Computational delay d of the loop.
+    plant_lft : ndarray, optional
+        ``plant.lft_response(2 pi f_hz)``, when the caller has it (it does not depend on alpha).
+
+    Returns
+    -------
+    ndarray (n_freq, nz + 1, nw + 2) complex
+        [[N11, N12], [N21, N22]] of the module docstring, Delta channels first (the layout of
+        ``UncertainSystem.lft_response``); ``N22 = T_ry``.
+
+    Raises
+    ------
+    TypeError
+        A plant that is not an UncertainSystem; the errors of ``frozen_controller``.
+    DimensionError
+        A plant that does not map 2 coil voltages to 1 measurement, or a plant_lft of another shape.
+    ArgumentError
+        Bad frequencies or delay.
+
+    References
+    ----------
+    Paper §4.2, Fig. 10 (the interconnection); module docstring.
+    """
+    if not isinstance(plant, UncertainSystem):
+        raise TypeError(f"plant must be an UncertainSystem, got {type(plant).__name__}")
+    if tuple(plant.shape) != (1, 2):
+        raise DimensionError(f"the plant must map 2 coil voltages to 1 measurement, got {plant.shape}")
+    if isinstance(delay_samples, bool) or not isinstance(delay_samples, (int, np.integer)) or delay_samples < 0:
+        raise ArgumentError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
+    K = frozen_controller(controller, float(alpha))
+    T = float(K.dt)
+    f = np.asarray(f_hz, dtype=float).ravel()
+    if f.size == 0 or not np.all(np.isfinite(f)) or np.any(f < 0) or np.any(f > 0.5 / T):
+        raise ArgumentError(f"f_hz must be finite frequencies in [0, {0.5 / T}] Hz")
+    w = 2 * np.pi * f
+    nz, nw = plant.nz, plant.nw
+    P = plant.lft_response(w) if plant_lft is None else np.asarray(plant_lft)
+    if P.shape != (f.size, nz + 1, nw + 2):
+        raise DimensionError(f"plant_lft must have shape {(f.size, nz + 1, nw + 2)}, got {P.shape}")
+    P11, P12, P21, P22 = P[:, :nz, :nw], P[:, :nz, nw:], P[:, nz, :nw], P[:, nz, nw:]
+    zd = np.exp(-1j * w * T * int(delay_samples))
+    Kf = freqresp(K, w)[:, :, 0]  # (n_freq, 2)
+    S0 = 1.0 / (1.0 - zd * np.einsum("fi,fi->f", P22, Kf))
+    PK = np.einsum("fzi,fi->fz", P12, Kf) * (zd * S0)[:, None]  # z^-d P12 K S0
+    N = np.empty((f.size, nz + 1, nw + 2), dtype=complex)
+    N[:, :nz, :nw] = P11 + PK[:, :, None] * P21[:, None, :]
+    N[:, :nz, nw:] = P12 + PK[:, :, None] * P22[:, None, :]
+    N[:, nz, :nw] = S0[:, None] * P21
+    N[:, nz, nw:] = S0[:, None] * P22
+    return N
+
+
+def certified_band_radius(plant: UncertainSystem, controller, alphas, f_hz, *, epsilon: float = 0.1,
+                          delay_samples: int = 1) -> dict:
+    """Certified radius of the closed-loop r -> y over the plant's epsilon-set, at frozen alphas.
+
+    Real parameters are covered as complex scalars (a bound for them too).
+
+    Parameters
+    ----------
+    plant, controller, f_hz, delay_samples
+        As :func:`closed_loop_lft`.
+    alphas : sequence of float
+    epsilon : float in [0, 1]
+        Scaling of the uncertainty (paper: 0.1).
+
+    Returns
+    -------
+    dict
+        alpha -> ndarray (n_freq, 2): r with |T_ry(Delta)_i - T_ry_i| <= r_i for every Delta of
+        the set (inf where robust stability at that frequency is not proved).
+
+    Raises
+    ------
+    TypeError, DimensionError, ArgumentError
+        As :func:`closed_loop_lft`; an epsilon outside [0, 1].
+
+    References
+    ----------
+    Paper §4.2 (Fig. 16: the 10 % subset); module docstring; ``analysis.DeviationBound``.
+    """
+    eps = float(epsilon)
+    if not (np.isfinite(eps) and 0.0 <= eps <= 1.0):
+        raise ArgumentError(f"epsilon must lie in [0, 1], got {epsilon!r}")
+    alphas = [float(a) for a in alphas]
+    if not alphas:
+        return {}
+    P = None
+    out = {}
+    for a in alphas:
+        N = closed_loop_lft(plant, controller, a, f_hz, delay_samples=delay_samples, plant_lft=P)
+        if P is None:
+            P = plant.lft_response(2 * np.pi * np.asarray(f_hz, dtype=float).ravel())
+        out[a] = DeviationBound(N, plant.blk).radius(eps)[:, 0, :]
+    return out

@@ -17,11 +17,12 @@ import numpy as np
 from flexreshape.errors import NotStableError
 from flexreshape.ident.excitation import ExcitationSchedule
 from flexreshape.testbed import EsaTestbed
+from flexreshape.uncertain import UncertainSystem
 
-from .band import frf_band_coverage, frf_error_decomposition, true_closed_loops
+from .band import epsilon_floor, frf_band_coverage, frf_error_decomposition, true_closed_loops
 from .experiments import PAPER_ALPHAS, closed_loop_experiments
 from .frf import closed_loop_frf, frf_agreement
-from .prediction import predicted_closed_loop
+from .prediction import closed_loop_lft, predicted_closed_loop
 from .release import release_fits, sine_release_experiment
 from .settling import settling_ratio
 from .spectra import (
@@ -77,6 +78,14 @@ def _finite(experiments) -> bool:
     """All recordings of one alpha's experiments finite (the loop did not diverge)."""
     exps = experiments if isinstance(experiments, (tuple, list)) else (experiments,)
     return all(np.all(np.isfinite(e.recording.y)) and np.all(np.isfinite(e.recording.u)) for e in exps)
+
+
+def _or_none(compute):
+    """``compute().__dict__``, or None where no measured point is coherent enough to compare."""
+    try:
+        return compute().__dict__
+    except ValueError:
+        return None
 
 
 def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule, G_exp, *, G_sys=None,
@@ -216,6 +225,20 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
         except ValueError:
             return None
 
+    # How large the uncertainty set would at least have to be for its band to hold 95 % of the
+    # measured points; its first entry, at epsilon, is the certified bound on the band metric.
+    in_band = (f >= band_range_hz[0]) & (f <= band_range_hz[1])
+    floors = {}
+    if np.any(in_band) and isinstance(G_exp, UncertainSystem):
+        P_band = G_exp.lft_response(2 * np.pi * f[in_band])
+        for a in exps:
+            N = closed_loop_lft(G_exp, controller, a, f[in_band], plant_lft=P_band)
+            sub = replace(preds[a], f_hz=f[in_band], T_ry=preds[a].T_ry[in_band],
+                          T_ry_samples=preds[a].T_ry_samples[:, in_band])
+            floors[a] = [_or_none(lambda c=c: epsilon_floor(frfs[a], sub, N, G_exp.blk, channel=c,
+                                                           f_range_hz=band_range_hz, confidence=confidence))
+                         for c in (0, 1)]
+    summary["frf_band_epsilon_floor_gexp"] = {str(float(a)): v for a, v in floors.items()}
     truth = true_closed_loops(testbed, controller, list(exps), f)
     summary["frf_band_coverage_gexp"] = {
         str(float(a)): [band(frfs[a], preds[a], c) for c in (0, 1)] for a in exps}
