@@ -187,8 +187,9 @@ def test_run_validation_end_to_end_on_a_short_schedule(tmp_path, twin, controlle
     G = Gd + W * UComplex("add") * np.array([[1.0, 1.0]])
     res = run_validation(twin, controller, sched, G, G_sys=Gd, alphas=(-1.0, 0.0, 1.0), n_samples=4,
                          out_dir=tmp_path, release_kwargs={"quiet_s": 2.0, "excite_s": 4.0, "decay_s": 8.0})
-    assert [p.name for p in res.figures] == ["fig16_closed_loop_frfs.png", "fig17a_models.png",
-                                             "fig17b_control_asd.png", "fig19_sine_release.png"]
+    assert [p.name for p in res.figures] == ["fig16_closed_loop_frfs.png", "fig16_band_detail.png",
+                                             "fig17a_models.png", "fig17b_control_asd.png",
+                                             "fig19_sine_release.png"]
     assert all(p.read_bytes()[:4] == b"\x89PNG" and p.stat().st_size > 10_000 for p in res.figures)
     s = res.summary
     # Keys as the pipeline's "paper" entry spells them ("1.0").

@@ -62,3 +62,22 @@ def test_figures_reject_bad_input(tmp_path, pieces):
         figure17b_control_spectra(tmp_path / "x.png", spec, spec, channel=2)
     with pytest.raises(TypeError, match="release must be a SineRelease"):
         figure19_sine_release(tmp_path / "x.png", frfs[1.0])
+
+
+def test_band_detail_figure_draws_the_certified_band(tmp_path, synthetic_loop, pieces):
+    from dataclasses import replace
+
+    from flexreshape.uncertain import UReal
+    from flexreshape.validation import certified_band_radius
+    from flexreshape.validation.figures import figure16_band_detail
+
+    _, Gd, K0, K1 = synthetic_loop
+    _, frfs, preds, _ = pieces
+    f = preds[1.0].f_hz
+    G = UReal("k", 1.0, percent=20) * Gd
+    pred = predicted_closed_loop(G, (K0, K1), 1.0, f, n_samples=10, rng=1)
+    with pytest.raises(ArgumentError, match="no T_ry_radius"):
+        figure16_band_detail(tmp_path / "x.png", frfs[1.0], pred)
+    pred = replace(pred, T_ry_radius=certified_band_radius(G, (K0, K1), [1.0], f)[1.0])
+    (p,) = figure16_band_detail(tmp_path / "d.png", frfs[1.0], pred, f_range_hz=(5.0, 200.0))
+    assert p.read_bytes()[:4] == PNG and p.stat().st_size > 10_000

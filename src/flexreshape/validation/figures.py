@@ -14,6 +14,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 
 from flexreshape.errors import ArgumentError
 from flexreshape.figure_files import figure_style, legend_below, save_figure
@@ -130,6 +131,74 @@ def figure16_closed_loop_frfs(path, measured: Mapping[float, ClosedLoopFRF],
     legend_below(fig, axes[0, 0], ncol=4)
     fig.suptitle("Fig. 16 - measured closed-loop FRFs with coherence (dotted) against the predicted nominal "
                  "(dashed) and uncertain band (shaded)")
+    return save_figure(fig, p, formats)
+
+
+@figure_style()
+def figure16_band_detail(path, measured: ClosedLoopFRF, predicted: PredictedResponse, *, f_range_hz=(5.0, 80.0),
+                         formats=None) -> tuple[Path, ...]:
+    """Fig. 16 in detail at one alpha: measured gain relative to the nominal prediction, against the
+    sampled band and the certified outer band of the epsilon-set.
+
+    Parameters
+    ----------
+    path : str or Path
+    measured : ClosedLoopFRF
+    predicted : PredictedResponse
+        With ``T_ry_radius`` (``certified_band_radius``) on the frequencies shown.
+    f_range_hz : (float, float)
+    formats : str, sequence of str or None
+        Figure formats (:func:`~flexreshape.figure_files.save_figure`; None: ``path``'s suffix).
+
+    Returns
+    -------
+    tuple of Path
+
+    Raises
+    ------
+    TypeError, ArgumentError
+        Wrong types, a prediction without radius, bad range.
+
+    References
+    ----------
+    Paper §4.2, Fig. 16; ``validation.band`` (the band metric).
+    """
+    p = _path(path)
+    lo, hi = _check_range(f_range_hz)
+    if not isinstance(measured, ClosedLoopFRF) or not isinstance(predicted, PredictedResponse):
+        raise TypeError("measured must be a ClosedLoopFRF and predicted a PredictedResponse")
+    if predicted.T_ry_radius is None:
+        raise ArgumentError("predicted has no T_ry_radius (certified_band_radius) to draw")
+    mp = _band_mask(predicted.f_hz, (lo, hi)) & np.all(np.isfinite(predicted.T_ry_radius), axis=1)
+    f = predicted.f_hz[mp]
+    fig = Figure(figsize=(13, 5.6), layout="constrained")
+    axes = fig.subplots(1, 2, sharey=True)
+    gmin, gmax = predicted.gain_band
+    olo, ohi = predicted.outer_band
+    with np.errstate(divide="ignore"):
+        for ch, ax in enumerate(axes):
+            nom = np.abs(predicted.T_ry[mp, ch])
+            rel = lambda g: 20 * np.log10(g / nom)  # noqa: E731
+            ax.fill_between(f, np.maximum(rel(olo[mp, ch]), -60), rel(ohi[mp, ch]), color="tab:orange", alpha=0.25,
+                            lw=0, label=f"certified band of the whole set, |Delta| <= {predicted.epsilon:g}")
+            ax.fill_between(f, rel(gmin[mp, ch]), rel(gmax[mp, ch]), color="tab:blue", alpha=0.35, lw=0,
+                            label=f"sampled band, {predicted.T_ry_samples.shape[0]} members")
+            fm = np.interp(np.log(f), np.log(measured.f_hz[measured.f_hz > 0]),
+                           np.abs(measured.frf[measured.f_hz > 0, ch]))
+            ax.semilogx(f, rel(fm), color="black", lw=0.8, label="measured")
+            ax.axhline(0.0, color="grey", ls="--", lw=0.8, label="predicted nominal")
+            ax.set_title(f"({'ab'[ch]}) r{{{ch + 1}}} -> y at alpha = {predicted.alpha:+g}")
+            ax.set_xlabel("frequency (Hz)")
+            ax.set_xlim(lo, hi)
+            ticks = [t for t in (5, 10, 20, 40, 80, 160) if lo <= t <= hi]
+            ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("gain relative to the nominal prediction (dB)")
+    axes[0].set_ylim(-2.0, 2.0)
+    legend_below(fig, axes[0], ncol=4)
+    fig.suptitle(f"Fig. 16 in detail - measured gain over the nominal prediction against the "
+                 f"{predicted.epsilon:.0%} set's sampled and certified bands")
     return save_figure(fig, p, formats)
 
 

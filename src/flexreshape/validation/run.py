@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexreshape.analysis import DeviationBound
 from flexreshape.errors import NotStableError
 from flexreshape.ident.excitation import ExcitationSchedule
 from flexreshape.testbed import EsaTestbed
@@ -122,7 +123,8 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
     seed : int
         Seeds the disturbances and the uncertain samples.
     out_dir : str or Path, optional
-        Writes ``fig16_closed_loop_frfs``, ``fig17a_models`` (with G_sys),
+        Writes ``fig16_closed_loop_frfs``, ``fig16_band_detail`` (with an UncertainSystem G_exp),
+        ``fig17a_models`` (with G_sys),
         ``fig17b_control_asd``, ``fig19_sine_release``, one file per format of ``figure_formats``.
     figure_formats : str, sequence of str or None
         Formats of the figures (:func:`~flexreshape.figure_files.figure_formats`; None: PNG).
@@ -228,7 +230,7 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
     # How large the uncertainty set would at least have to be for its band to hold 95 % of the
     # measured points; its first entry, at epsilon, is the certified bound on the band metric.
     in_band = (f >= band_range_hz[0]) & (f <= band_range_hz[1])
-    floors = {}
+    floors, detail = {}, None
     if np.any(in_band) and isinstance(G_exp, UncertainSystem):
         P_band = G_exp.lft_response(2 * np.pi * f[in_band])
         for a in exps:
@@ -238,6 +240,11 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
             floors[a] = [_or_none(lambda c=c: epsilon_floor(frfs[a], sub, N, G_exp.blk, channel=c,
                                                            f_range_hz=band_range_hz, confidence=confidence))
                          for c in (0, 1)]
+        if out_dir is not None:
+            # the detail figure at the last alpha (paper: 1) draws the outer band at every point
+            radius = np.full((f.size, 2), np.nan)
+            radius[in_band] = DeviationBound(N, G_exp.blk).radius(epsilon)[:, 0, :]
+            detail = replace(preds[a], T_ry_radius=radius)
     summary["frf_band_epsilon_floor_gexp"] = {str(float(a)): v for a, v in floors.items()}
     truth = true_closed_loops(testbed, controller, list(exps), f)
     summary["frf_band_coverage_gexp"] = {
@@ -256,6 +263,9 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
         fmt = figure_formats
         figs = [*fg.figure16_closed_loop_frfs(out / "fig16_closed_loop_frfs.png", frfs, preds, f_range_hz=f_range_hz,
                                               formats=fmt)]
+        if detail is not None:
+            figs.extend(fg.figure16_band_detail(out / "fig16_band_detail.png", frfs[detail.alpha], detail,
+                                                f_range_hz=band_range_hz, formats=fmt))
         if p_sys is not None:
             figs.extend(fg.figure17a_model_comparison(out / "fig17a_models.png", frfs[-1.0],
                                                       {"G_exp": preds[-1.0], "G_sys": p_sys}, f_range_hz=f_range_hz,
