@@ -8,6 +8,7 @@ import numpy as np
 
 from .assembly import assemble
 from .modal import modal_analysis
+from .mode_kinds import shape_kinds
 from .parameters import CALIBRATED, TestbedParameters
 
 __all__ = ["mode_shapes", "mode_shape_figure", "classify_modes"]
@@ -41,23 +42,27 @@ def mode_shapes(params: TestbedParameters = CALIBRATED, n_modes: int = 6):
     return basis.frequencies_hz, X, Y, W, z, model
 
 
-def classify_modes(W, z) -> list[str]:
-    """Name each mode as in Fig. 9: bending, torsion, or actuator (in/out of phase)."""
-    names = []
-    n_bend = n_tors = 0
-    for Wi, zi in zip(W, z, strict=True):
-        plate = np.abs(Wi).max()
-        if np.abs(zi).max() > 3 * plate:
+def classify_modes(W, z, params: TestbedParameters = CALIBRATED) -> list[str]:
+    """Name each mode as in Fig. 9: ``bending k``, ``torsion k`` or ``actuator, in/out of phase``.
+
+    The kind is :func:`~flexreshape.structure.mode_kinds.shape_kinds`'s (the rule the reference
+    model uses); bending and torsion modes are numbered in frequency order, an actuator mode says
+    whether its proof masses move together.
+
+    Parameters
+    ----------
+    W, z
+        As returned by :func:`mode_shapes` (mass-normalised).
+    params : TestbedParameters
+        The proof masses of the model the shapes come from.
+    """
+    names, count = [], {"bending": 0, "torsion": 0}
+    for kind, zi in zip(shape_kinds(W, z, params.m1, params.m2), np.asarray(z), strict=True):
+        if kind == "actuator":
             names.append("actuator, in phase" if zi[0] * zi[1] > 0 else "actuator, out of phase")
-            continue
-        sym = np.abs(Wi + Wi[:, ::-1]).max()
-        anti = np.abs(Wi - Wi[:, ::-1]).max()
-        if anti > sym:
-            n_tors += 1
-            names.append(f"torsion {n_tors}")
         else:
-            n_bend += 1
-            names.append(f"bending {n_bend}")
+            count[kind] += 1
+            names.append(f"{kind} {count[kind]}")
     return names
 
 
@@ -94,7 +99,7 @@ def mode_shape_figure(path, params: TestbedParameters = CALIBRATED, n_modes: int
 def _mode_shape_figure(plt, params, n_modes):
 
     f, X, Y, W, z, model = mode_shapes(params, n_modes)
-    names = classify_modes(W, z)
+    names = classify_modes(W, z, params)
     cols = 3
     rows = int(np.ceil(n_modes / cols))
     fig = plt.figure(figsize=(4.2 * cols, 3.6 * rows))

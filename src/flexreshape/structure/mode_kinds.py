@@ -22,7 +22,7 @@ from .assembly import assemble
 from .modal import modal_analysis
 from .parameters import TestbedParameters
 
-__all__ = ["StructureModes", "structure_modes"]
+__all__ = ["StructureModes", "structure_modes", "shape_kinds"]
 
 KINDS = ("first bending", "actuator", "torsion", "bending")
 
@@ -64,6 +64,28 @@ class StructureModes:
         return self.kinds[k]
 
 
+def shape_kinds(W, z, m1: float, m2: float) -> list[str]:
+    """``"actuator"``, ``"torsion"`` or ``"bending"`` for each mass-normalised mode shape (the rules of
+    the module docstring).
+
+    Parameters
+    ----------
+    W : ndarray (n_modes, n_nodes_y, n_nodes_x)
+        Plate deflection at the nodes, columns ordered across the width (so ``W[:, :, ::-1]`` is the
+        mirror image).
+    z : ndarray (n_modes, 2)
+        Proof-mass displacements z1, z2.
+    m1, m2 : float
+        Proof masses (kg).
+    """
+    W, z = np.asarray(W, dtype=float), np.asarray(z, dtype=float)
+    anti = 0.5 * (W - W[:, :, ::-1])
+    anti_share = (anti**2).sum(axis=(1, 2)) / np.maximum((W**2).sum(axis=(1, 2)), 1e-300)
+    proof_share = m1 * z[:, 0] ** 2 + m2 * z[:, 1] ** 2
+    return ["actuator" if pm > 0.5 else "torsion" if an > 0.5 else "bending"
+            for pm, an in zip(proof_share, anti_share, strict=True)]
+
+
 def structure_modes(params: TestbedParameters, *, first_bending_raise: float,
                     band_top_ratio: float, n_modes: int = 12) -> StructureModes:
     """Kinds of the ``n_modes`` lowest modes of the assembled model of ``params``.
@@ -101,13 +123,9 @@ def structure_modes(params: TestbedParameters, *, first_bending_raise: float,
     n_plate = model.plate.M.shape[0]
     full = np.zeros((nxn * nyn * 3, n_modes))
     full[model.plate.free] = basis.Phi[:n_plate]
-    W = full[0::3].reshape(nyn, nxn, n_modes)
-    anti = 0.5 * (W - W[:, ::-1])
-    anti_share = (anti**2).sum(axis=(0, 1)) / np.maximum((W**2).sum(axis=(0, 1)), 1e-300)
-    z1, z2 = basis.Phi[model.dofs["z1"]], basis.Phi[model.dofs["z2"]]
-    proof_share = params.m1 * z1**2 + params.m2 * z2**2
-    kinds = ["actuator" if pm > 0.5 else "torsion" if an > 0.5 else "bending"
-             for pm, an in zip(proof_share, anti_share, strict=True)]
+    W = np.moveaxis(full[0::3].reshape(nyn, nxn, n_modes), 2, 0)
+    z = basis.Phi[[model.dofs["z1"], model.dofs["z2"]]].T
+    kinds = shape_kinds(W, z, params.m1, params.m2)
     f = basis.frequencies_hz
     if kinds[0] != "bending":
         raise ValueError(f"structure_modes: the lowest mode ({f[0]:.3g} Hz) is a {kinds[0]} mode, "
