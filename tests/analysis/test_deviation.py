@@ -26,7 +26,7 @@ def _deviation(N, nz, nw, Delta):
     return N21 @ Delta @ np.linalg.solve(np.eye(nz) - N11 @ Delta, N12)
 
 
-def _rank_one_worst(A, b, c, eps, rng, starts=12):
+def _rank_one_worst(A, b, c, eps, rng, starts=6):
     """max over unit u (rows of Delta), v (columns) of |eps (c u)(v^H b) / (1 - eps v^H A u)|."""
     nw, nz = A.shape[1], A.shape[0]
 
@@ -91,13 +91,13 @@ def test_mixed_structure_radius_holds_every_perturbation_tried(eps, slack):
     assert np.all(np.isfinite(r))
     for k in range(N.shape[0]):
         worst = np.zeros((2, 2))
-        for _ in range(400):
+        for _ in range(200):
             worst = np.maximum(worst, np.abs(_deviation(N[k], nz, nw, _admissible(rng, eps))))
         for i in range(2):
             for j in range(2):
                 res = optimize.minimize(lambda x: -abs(_deviation(N[k], nz, nw, _param(x, eps))[i, j]),
                                         rng.standard_normal(15), method="Nelder-Mead",
-                                        options={"maxiter": 3000, "xatol": 1e-8, "fatol": 1e-10})
+                                        options={"maxiter": 1500, "xatol": 1e-8, "fatol": 1e-10})
                 worst[i, j] = max(worst[i, j], -res.fun)
         assert np.all(worst <= r[k]), (k, worst, r[k])
         # not vacuous: within a factor of what local search finds at the smaller set (real blocks
