@@ -26,6 +26,7 @@ from .closed_loop import augment, partition
 from .minimax import minimax
 from .nonsmooth import OptimResult, bfgs, gradient_sampling
 from .objective import AbscissaObjective, MultiModelObjective, PeakPieces
+from .poles import PoleRegion, PoleRequirement, pole_report
 from .realization import minimal_realization
 from .starts import (
     append_state,
@@ -152,6 +153,11 @@ class StructuredDesign:
         Number of distinct end points among the starts: end points whose gammas differ by more
         than 0.1 % or whose closed-loop poles (of the plant attaining the max) differ by more than
         1 % of their modulus (:func:`~flexreshape.synthesis.starts.distinct_minima`).
+    poles : tuple of PlantPoles
+        The pole-region requirement at the returned controller, one entry per covered plant
+        (:func:`~flexreshape.synthesis.poles.pole_report`: the covered poles recomputed by
+        ``control.feedback``, their largest normalised value, the fixed poles in the band); empty
+        without a requirement.
     """
 
     controller: control.StateSpace | LPVStateSpace
@@ -165,6 +171,13 @@ class StructuredDesign:
     starts: tuple
     elapsed_s: float
     distinct_minima: int = 1
+    poles: tuple = ()
+
+    @property
+    def pole_value(self) -> float:
+        """Largest normalised value of the pole-region requirement over the covered plants
+        (``<= 1``: every covered pole in its region; ``-inf`` without a requirement)."""
+        return max((p.value for p in self.poles), default=-np.inf)
 
 
 def _check_plants(plants, nmeas, ncon):
@@ -415,7 +428,8 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
                sampling: bool = False, stability_margin: float = 1e-7,
                frequency_scale: float | None = None, method: str = "hybrid",
                minimal: bool = False, warm_start: bool = False, workers: int = 1,
-               verbose: bool = False, callback: Callable | None = None) -> StructuredDesign:
+               poles=None, verbose: bool = False,
+               callback: Callable | None = None) -> StructuredDesign:
     """Structured (and affine LPV) multi-model H-infinity synthesis by nonsmooth optimisation.
 
     Minimises ``max_i ||F_l(P_i, K(alpha_i))||_inf`` over the free controller entries (paper
@@ -516,6 +530,15 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
         With ``warm_start``, 2 (or more) runs part of the level-set tests of every evaluation in
         a second, forked process (:class:`~flexreshape.synthesis.certified.LevelSetWorker`);
         the result is the same, bit for bit, as with 1 (default: all in this process).
+    poles : PoleRegion or sequence of (PoleRegion or None), optional
+        A pole-region requirement (``systune``'s ``TuningGoal.Poles``; ``poles.py``): one region
+        for every plant, or one region (None: none) per plant. Its normalised value (``<= 1``
+        when every covered pole of a plant lies in that plant's region) joins the minimised
+        maximum, and the best start is the one with the smallest ``max(gamma, pole value)``.
+        Covered are the poles of the loop of ``K`` with a minimal realisation of each plant's
+        ``P22`` whose natural frequency lies in the region's band; the modes of ``P`` that are
+        uncontrollable from ``u`` or unobservable from ``y`` are fixed poles, reported in
+        :attr:`StructuredDesign.poles`.
     verbose : bool
         Print progress (one line per 20 iterations and per start).
     callback : callable, optional
@@ -559,7 +582,7 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
             return _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initial,
                                init_scale, tol, max_iter, ftol, sampling, stability_margin,
                                frequency_scale, method, minimal, warm_start, verbose, callback,
-                               worker)
+                               worker, poles)
     finally:
         if worker is not None:
             worker.close()
@@ -567,7 +590,7 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
 
 def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initial, init_scale, tol,
                 max_iter, ftol, sampling, stability_margin, frequency_scale, method, minimal,
-                warm_start, verbose, callback, worker) -> StructuredDesign:
+                warm_start, verbose, callback, worker, poles=None) -> StructuredDesign:
     """:func:`hinfstruct` once its worker is set up (one BLAS thread: the matrices are small)."""
     t_start = time.perf_counter()
     plants = _check_plants(plants, nmeas, ncon)
@@ -587,8 +610,9 @@ def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initia
     work = ([minimal_realization(P, stability_margin).plant for P in plants] if minimal
             else plants)
     aug = [augment(P, nmeas, ncon, tun.order) for P in work]
+    req = _pole_requirement(poles, plants, nmeas, ncon, tun.order)
     obj_phys = MultiModelObjective(aug, tun, alphas, stability_margin=stability_margin, tol=tol,
-                                   warm_start=warm_start, worker=worker)
+                                   warm_start=warm_start, worker=worker, poles=req)
     w0 = _characteristic_frequency(plants) if frequency_scale is None else float(frequency_scale)
     if not (np.isfinite(w0) and w0 > 0):
         raise ValueError(f"hinfstruct: frequency_scale must be a positive number, got {w0!r}")
@@ -621,7 +645,7 @@ def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initia
 
     options = dict(init_scale=init_scale, tol=tol, max_iter=max_iter, ftol=ftol,
                    stability_margin=stability_margin, frequency_scale=w0, method=method,
-                   minimal=minimal, warm_start=warm_start)
+                   minimal=minimal, warm_start=warm_start, poles=poles)
     sources = _StartSources(plants, nmeas, ncon, order, structure, lpv, tun, obj, stab, scale,
                             stability_margin, rng, options)
     records, best = [], (np.inf, None, None)
@@ -673,14 +697,15 @@ def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initia
         # best start chosen by that verified value (not by the optimiser's own evaluation)
         verified = _verify(plants, nmeas, ncon, tun, scale * res.x, alphas)
         gamma_k = float(np.max(verified[1]))
+        score_k = max(gamma_k, _pole_score(req, verified[0], alphas, len(plants)))
         records.append(StartRecord(k, gamma_k, iters + res.iterations, evals + res.evaluations,
                                    stabilised, origin + res.message, kind, verified[4],
                                    time.perf_counter() - t_k))
         if verbose:
             print(f"hinfstruct: start {k} ({kind}): gamma {gamma_k:.6g} after {res.iterations} "
                   f"iterations ({origin}{res.message})", flush=True)
-        if gamma_k < best[0] or best[1] is None:
-            best = (gamma_k, res.x, verified)
+        if score_k < best[0] or best[1] is None:
+            best = (score_k, res.x, verified)
     if best[1] is None:
         raise RuntimeError(
             f"hinfstruct: none of the {len(kinds)} starts found a controller that stabilises every "
@@ -692,12 +717,42 @@ def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initia
         res = gradient_sampling(obj, x, rng=rng, callback=report(-1, "sampling"))
         if np.isfinite(res.f):
             polished = _verify(plants, nmeas, ncon, tun, scale * res.x, alphas)
-            if np.max(polished[1]) < best[0]:
+            if max(np.max(polished[1]), _pole_score(req, polished[0], alphas, len(plants))) < best[0]:
                 x, verified = res.x, polished
     controller, gammas, peaks, absc, _ = verified
     minima = distinct_minima([r.gamma for r in records], [r.poles for r in records])
+    report = () if req is None else pole_report(req, _frozen(controller, alphas, len(plants)))
     return StructuredDesign(controller, float(np.max(gammas)), gammas, peaks, absc, scale * x,
-                            tun, alphas, tuple(records), time.perf_counter() - t_start, minima)
+                            tun, alphas, tuple(records), time.perf_counter() - t_start, minima,
+                            report)
+
+
+def _pole_requirement(poles, plants, nmeas, ncon, order):
+    """The :class:`PoleRequirement` of ``hinfstruct``'s ``poles`` (None: no requirement)."""
+    if poles is None:
+        return None
+    regions = [poles] * len(plants) if isinstance(poles, PoleRegion) else list(poles)
+    if len(regions) != len(plants) or not all(r is None or isinstance(r, PoleRegion)
+                                              for r in regions):
+        raise ValueError(f"hinfstruct: poles must be a PoleRegion or one PoleRegion or None per "
+                         f"plant ({len(plants)}), got {poles!r}")
+    if not any(r is not None for r in regions):
+        return None
+    return PoleRequirement(plants, regions, nmeas, ncon, order)
+
+
+def _frozen(controller, alphas, n):
+    """The frozen controller of each of ``n`` plants."""
+    if isinstance(controller, LPVStateSpace):
+        return [controller.at(a) for a in alphas]
+    return [controller] * n
+
+
+def _pole_score(req, controller, alphas, n) -> float:
+    """Largest pole-region value of ``controller`` (``-inf`` without a requirement)."""
+    if req is None:
+        return -np.inf
+    return max((p.value for p in pole_report(req, _frozen(controller, alphas, n))), default=-np.inf)
 
 
 def _finite_start(stab, theta0, theta, halvings: int = 30):

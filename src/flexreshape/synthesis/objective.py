@@ -1,6 +1,8 @@
 """The multi-model objective ``max_i ||F_l(P_i, K(alpha_i))||_inf`` and its subgradient.
 
-Also the stabilisation objective ``max_i max Re eig(Acl_i)``. Both work on the parameter vector of a
+Also the stabilisation objective ``max_i max Re eig(Acl_i)``. An optional pole-region requirement
+(:class:`~flexreshape.synthesis.poles.PoleRequirement`) joins the maximum as one more normalised
+function of the closed loops (its value ``<= 1`` when met, as the norms). Both work on the parameter vector of a
 :class:`~flexreshape.synthesis.tunable.TunableStateSpace` or
 :class:`~flexreshape.synthesis.tunable.AffineLPV` and share the closed-loop algebra of
 ``closed_loop.py``. Plants of equal dimensions are stacked so that the closed-loop matrices and the
@@ -47,12 +49,16 @@ class Evaluation:
         Peak frequency of each closed loop, rad/s (``inf``: feedthrough; ``nan``: unstable).
     abscissas : ndarray
         Spectral abscissa of each closed loop, rad/s.
+    pole_value : float
+        Largest normalised value of the pole-region requirement (``-inf`` without one); it is
+        part of ``value``.
     """
 
     value: float
     gammas: np.ndarray
     peaks_rad_s: np.ndarray
     abscissas: np.ndarray
+    pole_value: float = -np.inf
 
 
 class MultiModelObjective:
@@ -81,10 +87,14 @@ class MultiModelObjective:
     worker : LevelSetWorker, optional
         With ``warm_start``, runs part of those eigenvalue tests in a second process (the
         values are the same, bit for bit).
+    poles : PoleRequirement, optional
+        A pole-region requirement on the same plants: its value (largest normalised value of a
+        covered pole) joins the maximum, its gradient (from the eigenvectors of that pole) the
+        subgradient when it is the max.
     """
 
     def __init__(self, plants, tunable, alphas=None, *, stability_margin=1e-7, tol=1e-7,
-                 active_tol=0.0, warm_start=False, worker=None):
+                 active_tol=0.0, warm_start=False, worker=None, poles=None):
         self.plants = list(plants)
         self.tunable = tunable
         self.alphas = None if alphas is None else np.asarray(alphas, dtype=float)
@@ -93,6 +103,7 @@ class MultiModelObjective:
         self.active_tol = float(active_tol)
         self.warm_start = bool(warm_start)
         self.worker = worker
+        self.poles = poles
         self.n_evaluations = 0
         self.n_certified_fallbacks = 0
         self._order = np.arange(len(self.plants))
@@ -146,6 +157,20 @@ class MultiModelObjective:
                 Acl[i], Bcl[i], Ccl[i], Dcl[i] = A[j], B[j], C[j], D[j]
         return Acl, Bcl, Ccl, Dcl, absc
 
+    def pole_value(self, theta: np.ndarray) -> tuple[float, int]:
+        """``(value, plant)`` of the pole-region requirement (``(-inf, -1)`` without one)."""
+        if self.poles is None:
+            return -np.inf, -1
+        return self.poles.value(self.controller_matrices(theta))
+
+    def pole_pieces(self, theta: np.ndarray, level: float) -> list:
+        """``(value, plant, eigenvalue, dvalue/dtheta)`` of every covered pole at or above
+        ``level``, highest first (empty without a requirement)."""
+        if self.poles is None:
+            return []
+        return [(v, i, lam, self._pick(G, i))
+                for v, i, lam, G in self.poles.pieces(self.controller_matrices(theta), level)]
+
     def _pick(self, G: np.ndarray, i: int) -> np.ndarray:
         if isinstance(self.tunable, AffineLPV):
             return self.tunable.pick(G, self.alphas[i])
@@ -159,7 +184,8 @@ class MultiModelObjective:
         for i in range(len(self.plants)):
             if absc[i] < -self.stability_margin:
                 gam[i], peak[i] = hinf_peak(Acl[i], Bcl[i], Ccl[i], Dcl[i], self.tol)
-        return Evaluation(float(np.max(gam)), gam, peak, absc)
+        fp = self.pole_value(theta)[0]
+        return Evaluation(float(max(np.max(gam), fp)), gam, peak, absc, fp)
 
     def __call__(self, theta: np.ndarray, bound: float = np.inf):
         """``(f, g)`` with ``f = max_i gamma_i`` (``inf`` if any closed loop is unstable).
@@ -169,14 +195,18 @@ class MultiModelObjective:
         ``bound`` with ``g = None`` (enough to reject the trial step): first ``sigma_max`` at each
         plant's peak frequency of the last full evaluation (one complex solve each; the peaks of
         a nearby point move little), then the norms in decreasing order of their last values.
-        This saves most norm computations on rejected steps.
+        This saves most norm computations on rejected steps. The pole-region value (a few small
+        eigenvalue problems) is computed first.
         """
         self.n_evaluations += 1
         Acl, Bcl, Ccl, Dcl, absc = self.closed_loops(theta)
         if np.any(absc >= -self.stability_margin):
             return np.inf, None
+        fp = self.pole_value(theta)[0]
+        if fp >= bound:
+            return fp, None
         if self.warm_start and self.active_tol == 0.0:
-            return self._certified_call(theta, bound, Acl, Bcl, Ccl, Dcl)
+            return self._certified_call(theta, bound, Acl, Bcl, Ccl, Dcl, fp)
         gam = np.empty(len(self.plants))
         peak = np.empty(len(self.plants))
         for i in self._order:
@@ -185,17 +215,22 @@ class MultiModelObjective:
                 return float(gam[i]), None
         self._order = np.argsort(-gam)
         self._peaks = peak
-        fmax = float(np.max(gam))
+        fmax = float(max(np.max(gam), fp))
         active = np.flatnonzero(gam >= fmax * (1.0 - self.active_tol))
         g = np.zeros(theta.size)
         for i in active:
             _, G = sigma_gradient(self.plants[i], Acl[i], Bcl[i], Ccl[i], Dcl[i], peak[i])
             g += self._pick(G, i)
-        return fmax, g / active.size
+        n_active = active.size
+        if fp >= fmax * (1.0 - self.active_tol):
+            g += self.pole_pieces(theta, fp)[0][3]
+            n_active += 1
+        return fmax, g / n_active
 
-    def _certified_call(self, theta, bound, Acl, Bcl, Ccl, Dcl):
+    def _certified_call(self, theta, bound, Acl, Bcl, Ccl, Dcl, fp=-np.inf):
         """``__call__`` by :func:`~flexreshape.synthesis.certified.certified_max` from the last
-        peaks: the max is certified to ``tol``, the other plants only below it."""
+        peaks: the max is certified to ``tol``, the other plants only below it; ``fp`` is the
+        pole-region value, which wins when it is larger than the norms."""
         loops = list(zip(Acl, Bcl, Ccl, Dcl, strict=True))
         res = certified_max(loops, [[w] for w in self._peaks], self.tol, bound, worker=self.worker)
         self.n_certified_fallbacks += res.fallbacks
@@ -203,6 +238,8 @@ class MultiModelObjective:
             return res.value, None
         self._order = np.argsort(-res.lower)
         self._peaks = res.frequencies
+        if fp > res.value:
+            return fp, self.pole_pieces(theta, fp)[0][3]
         i = res.index
         _, G = sigma_gradient(self.plants[i], Acl[i], Bcl[i], Ccl[i], Dcl[i], res.frequency)
         return res.value, self._pick(G, i)
@@ -219,8 +256,9 @@ class MultiModelObjective:
         Acl, Bcl, Ccl, Dcl, absc = self.closed_loops(theta)
         gp = [hinf_peak(Acl[i], Bcl[i], Ccl[i], Dcl[i], self.tol) for i in range(len(self.plants))]
         gam = np.array([g for g, _ in gp])
-        cols = []
-        active = np.flatnonzero(gam >= gam.max() * (1.0 - eps))
+        fmax = max(float(gam.max()), self.pole_value(theta)[0])
+        cols = [g for _, _, _, g in self.pole_pieces(theta, fmax * (1.0 - eps))]
+        active = np.flatnonzero(gam >= fmax * (1.0 - eps))
         for i in active[np.argsort(-gam[active])][:max_plants]:
             for w in near_peaks(Acl[i], Bcl[i], Ccl[i], Dcl[i], gp[i][0], gp[i][1], eps):
                 _, G = sigma_gradient(self.plants[i], Acl[i], Bcl[i], Ccl[i], Dcl[i], w)
@@ -256,13 +294,16 @@ def plant_closed_loop(plant: AugmentedPlant, tunable, theta, alpha=None):
 class PeakState:
     """Everything the minimax step needs at one accepted point: the true max ``f``, per-plant norms
     and ``AB13DD`` peaks (``nan`` for plants only certified below the active level), the closed
-    loops and (filled lazily) their modal forms."""
+    loops and (filled lazily) their modal forms; ``theta`` (physical parameters) and the pole-region
+    value ``pole_value`` (``-inf`` without a requirement) for the pole pieces."""
 
     f: float
     gammas: np.ndarray
     peaks_rad_s: np.ndarray
     loops: tuple
     modal: dict
+    theta: np.ndarray | None = None
+    pole_value: float = -np.inf
 
 
 class PeakPieces:
@@ -271,8 +312,10 @@ class PeakPieces:
     A piece is a pair ``(plant i, frequency w)``: ``x -> sigma_max(T_i(x, jw))`` with ``w`` the
     local peak of ``sigma_max`` that it tracks. The pieces at a point are the local peaks within
     ``plant_tol * f`` of the max ``f`` of every plant whose norm is within ``plant_tol * f`` of
-    ``f`` (at most ``max_per_plant`` per plant), always including the ``AB13DD`` peak. Works on the
-    scaled parameters ``x = theta / scale``.
+    ``f`` (at most ``max_per_plant`` per plant), always including the ``AB13DD`` peak. With a
+    pole-region requirement, every covered pole whose value is within ``plant_tol * f`` of ``f`` is
+    a piece as well, labelled ``("poles", plant, eigenvalue)`` and tracked to the nearest covered
+    pole at the next point. Works on the scaled parameters ``x = theta / scale``.
 
     Parameters
     ----------
@@ -302,13 +345,18 @@ class PeakPieces:
         """
         obj = self.obj
         obj.n_evaluations += 1
-        Acl, Bcl, Ccl, Dcl, absc = obj.closed_loops(self.scale * x)
+        theta = self.scale * x
+        Acl, Bcl, Ccl, Dcl, absc = obj.closed_loops(theta)
         if np.any(absc >= -obj.stability_margin):
             return None, ("stability", int(np.argmax(absc)))
+        fp, ip = obj.pole_value(theta)
+        if fp >= bound:
+            top = obj.pole_pieces(theta, fp)
+            return None, ("poles", int(ip), top[0][2]) if top else None
         if np.isfinite(bound):
             for lab in probes:
                 i, w = lab[0], lab[1]
-                if i == "stability":
+                if i in ("stability", "poles"):
                     continue
                 s = _sigma_at(Acl[i], Bcl[i], Ccl[i], Dcl[i], w)
                 if s >= bound:
@@ -316,7 +364,7 @@ class PeakPieces:
         m = len(obj.plants)
         gam, peak = np.full(m, np.nan), np.full(m, np.nan)
         upper = np.empty(m)
-        fmax = -np.inf
+        fmax = fp  # f >= the pole value, so plants certified below it are inactive
         for i in obj._order:
             # a plant that was well below the max last time is only certified below the active
             # level (one Hamiltonian eigenvalue test instead of an AB13DD iteration)
@@ -334,7 +382,7 @@ class PeakPieces:
         self._last, self._last_f = upper, fmax
         obj._order = np.argsort(-upper)
         return PeakState(float(fmax), gam, peak, tuple(zip(Acl, Bcl, Ccl, Dcl, strict=True)),
-                         {}), None
+                         {}, theta, fp), None
 
     def _modal(self, state: PeakState, i: int) -> ModalLoop:
         if i not in state.modal:
@@ -387,6 +435,16 @@ class PeakPieces:
                 ws.append(wp)
             for w in ws:
                 add(i, w)
+        if state.pole_value >= keep:
+            found = self.obj.pole_pieces(state.theta, keep)
+            tracked_poles = [lab for lab in tracked if lab[0] == "poles"]
+            for v, i, lam, g in found:
+                near = any(lab[1] == i and abs(lab[2] - lam) <= 0.05 * max(1.0, abs(lam))
+                           for lab in tracked_poles)
+                if v >= level or near:
+                    F.append(v)
+                    cols.append(self.scale * g)
+                    labels.append(("poles", int(i), lam))
         return np.array(F), np.array(cols).T, labels
 
     def piece(self, state: PeakState, label, existing=()):
@@ -399,6 +457,8 @@ class PeakPieces:
         i, w = label[0], label[1]
         if i == "stability":
             return self._stability_piece(state, w)
+        if i == "poles":
+            return self._pole_piece(state, w, label[2], existing)
         k = label[2] if len(label) == 3 else 0
         w = float(track_peak(self._modal(state, i), w))
         for lab in existing:
@@ -411,6 +471,20 @@ class PeakPieces:
             k = 0
         v, g = items[k]
         return v, g, self._labels(i, w, len(items))[k]
+
+    def _pole_piece(self, state: PeakState, i: int, lam: complex, existing=()):
+        """The covered pole of plant ``i`` nearest ``lam`` as a piece (``(0, 0, label)`` when the
+        plant has no covered pole left: no cutting plane)."""
+        obj = self.obj
+        got = obj.poles.nearest(obj.controller_matrices(state.theta)[i], i, lam)
+        if got is None:
+            return 0.0, np.zeros(self.scale.size), ("poles", int(i), lam)
+        v, mu, G = got
+        for lab in existing:
+            if lab[0] == "poles" and lab[1] == i and abs(lab[2] - mu) <= 1e-4 * max(1.0, abs(mu)):
+                mu = lab[2]
+                break
+        return v, self.scale * obj._pick(G, i), ("poles", int(i), mu)
 
     def _stability_piece(self, state: PeakState, i: int):
         """The stability of closed loop ``i`` as a piece of the max.
