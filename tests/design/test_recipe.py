@@ -5,10 +5,11 @@ import inspect
 import re
 import tomllib
 
+import numpy as np
 import pytest
 
 from flexreshape.cli import main
-from flexreshape.design import design_controller
+from flexreshape.design import DecayFloor, design_controller
 from flexreshape.design.recipe import ESA_PLATE, SCHEMA, RecipeError, load_recipe
 
 # the literal settings of the design stage before the recipe existed (stages.py, commit 60f944c)
@@ -22,6 +23,8 @@ BEFORE_FULL = dict(n_samples=0, starts=1, max_iter=900, step_iter=60, lower_boun
 # full-order levels and no robust phase (docs/getting-started.md, "Quick mode")
 QUICK_CUTS = dict(stability_alphas=(-0.75, -0.25, 0.25, 0.75), max_iter=300, lower_bound="none",
                   robust_alphas=())
+# added since: the settling requirement of Fig. 19 as a decay floor on every alpha of the design
+POLES = DecayFloor(tuple(np.linspace(-1.0, 1.0, 17)), 0.85, (5.0, 25.0), 0.0)
 
 
 def _effective(opts):
@@ -49,7 +52,7 @@ def test_esa_plate_recipe_gives_the_settings_of_the_design_stage_before_it(quick
     assert fallback is True
     # the stage built modal_initial(ref, 6, ny, nu, damping=0.3, rng=seed)
     assert (initial, damping, opts["order"]) == ("modal", 0.3, 6)
-    before = {**BEFORE_FULL, "initial": "modal", **(QUICK_CUTS if quick else {})}
+    before = {**BEFORE_FULL, "initial": "modal", "poles": POLES, **(QUICK_CUTS if quick else {})}
     opts = {**opts, "initial": "modal"}
     assert _effective(opts) == _effective(before)
 
@@ -105,6 +108,10 @@ def _write(tmp_path, edit):
     (lambda t: t + "\n[quick.tunning]\nmax_iter = 3\n", r"unknown table \[quick.tunning\]"),
     (lambda t: t + "\n[solver]\nx = 1\n", r"unknown table \[solver\]"),
     (lambda t: t.replace("order = 6", "order = "), "not valid TOML"),
+    (lambda t: t.replace("fraction = 0.85", "fraction = 0"), r"\[poles\] fraction must be a value"),
+    (lambda t: t.replace("band_hz = [5.0, 25.0]", "band_hz = [25.0, 5.0]"),
+     r"\[poles\] band_hz must be a list \[lo, hi\]"),
+    (lambda t: t.replace("min_damping = 0.0", "min_damping = 1.0"), r"\[poles\] min_damping must be a value"),
 ])
 def test_a_bad_recipe_is_refused_naming_the_file_and_the_key(tmp_path, edit, message):
     p = _write(tmp_path, edit)
@@ -126,6 +133,10 @@ def test_a_user_recipe_changes_one_setting(tmp_path):
     assert load_recipe().design_options()["robust_method"] == "channels"
     wc = load_recipe(_write(tmp_path, lambda t: t.replace('method = "channels"', 'method = "worst_case"')))
     assert wc.design_options()["robust_method"] == "worst_case"
+    off = load_recipe(_write(tmp_path, lambda t: t.replace("alphas = [-1.0, -0.875, -0.75, -0.625, -0.5, -0.375,"
+                                                           " -0.25, -0.125, 0.0, 0.125, 0.25, 0.375, 0.5,\n"
+                                                           "          0.625, 0.75, 0.875, 1.0]", "alphas = []")))
+    assert "poles" not in off.design_options()
 
 
 def test_a_changed_recipe_reruns_the_stage_that_reads_it(tmp_path):

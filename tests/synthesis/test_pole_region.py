@@ -111,12 +111,12 @@ def test_returned_controller_meets_the_region(order):
 
 def test_unreachable_region_is_reported():
     # static output feedback with C B = 0 keeps trace(A_cl) = -3: the slower of the two poles has
-    # Re >= -1.5 for every gain, so a decay floor of 2 has value >= 2 - 1.5 / 2 = 1.25 > 1
+    # Re >= -1.5 for every gain, so a decay floor of 2 has value >= 2 / 1.5 = 1.33 > 1
     P = _second_order()
     des = hinfstruct(P, 1, 1, 0, starts=1, seed=0, poles=PoleRegion(min_decay=2.0))
     lam = _poles(P, des.controller)[0]
-    bound = 2.0 + np.trace(P.A) / P.nstates / 2.0
-    assert bound == pytest.approx(1.25)
+    bound = 2.0 / (-np.trace(P.A) / P.nstates)
+    assert bound == pytest.approx(4 / 3)
     assert des.pole_value > 1.0
     assert des.pole_value >= bound - 1e-9
     assert des.pole_value <= bound + 0.01  # and the optimiser gets to the bound
@@ -131,7 +131,7 @@ def test_fixed_poles_are_excluded_and_reported():
     assert np.min(np.abs(lam + 0.1)) < 1e-9
     rep = des.poles[0]
     np.testing.assert_allclose(rep.fixed, [-0.1], atol=1e-9)
-    assert rep.fixed_value == pytest.approx(2.0 - 0.1 / 1.2)
+    assert rep.fixed_value == pytest.approx(1.2 / 0.1)
     # ... and it meets the region on the poles the controller moves
     assert des.pole_value <= 1.0
     assert np.max(lam[np.abs(lam + 0.1) > 1e-6].real) <= -1.2 * (1 - 1e-9)

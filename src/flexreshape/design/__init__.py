@@ -28,6 +28,7 @@ from .limits import (
     performance_limit,
     sensitivity_bounds,
 )
+from .pole_floor import DecayFloor
 from .plant import GeneralizedPlant, closed_loop, generalized_plant, lpv_controller_usys
 from .problem import ReshapingProblem, RobustPhase, WorstCasePhase, design_controller
 from .reference import (
@@ -63,6 +64,7 @@ __all__ = [
     "stability_sweep",
     "virtual_sensing",
     "BodeIntegral",
+    "DecayFloor",
     "DesignWeights",
     "DiscreteDesign",
     "GeneralizedPlant",

@@ -22,6 +22,7 @@ from .figures import (
     figure13_sensitivity,
 )
 from .limits import bode_sensitivity_integral, limit_sweep, loop_sensitivity
+from .pole_floor import pole_summary
 from .pool import default_workers
 from .reference import ReferenceModel
 from .synthesis import ReshapingDesign
@@ -145,6 +146,9 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         # robust-stability channels (R1): D-scaled norms of the complex-uncertainty loops at the
         # real-parameter extremes that entered the design; below 1 proves those cases stable
         "robust_channels": [dict(r) for r in design.robust_channels],
+        # the settling requirement (a decay floor on the loop poles, recipe [poles]) per covered
+        # plant: floor, normalised value (<= 1: met), slowest covered pole; empty without one
+        "pole_region": pole_summary(design.structured.poles, design.structured.alphas),
         "paper": {"gamma": 0.989, "controller_order": 6, "reference_repetitions": 6},
         **sweep,
     }

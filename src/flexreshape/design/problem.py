@@ -32,6 +32,7 @@ from flexreshape.synthesis import LPVStateSpace, StructuredDesign, hinfstruct
 from flexreshape.uncertain import UncertainSystem
 
 from .plant import generalized_plant
+from .pole_floor import DecayFloor
 from .pool import default_workers, forked_chain, forked_map, shared
 from .synthesis import ReshapingDesign, _balanced, _worst_norm, full_order_bound, modal_initial
 from .weights import DesignWeights
@@ -169,6 +170,10 @@ class ReshapingProblem:
         Processes for the independent per-alpha analyses of the robust phases and the per-plant
         levels (:func:`~flexreshape.design.pool.forked_map`; default: the cores this process may
         use; 1: all in this process). The results do not depend on it.
+    poles : DecayFloor, optional
+        A decay floor on the loop poles (:mod:`.pole_floor`), a pole-region requirement of every
+        tuning on the grid and stability plants at its alphas (the robust phases' channel and
+        worst-case plants do not carry it).
 
     Raises
     ------
@@ -194,6 +199,7 @@ class ReshapingProblem:
     options: dict = field(default_factory=dict)
     progress: Callable[[str], None] | None = None
     workers: int | None = None
+    poles: DecayFloor | None = None
     sample_seeds: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -212,6 +218,8 @@ class ReshapingProblem:
             v = getattr(self, name)
             if not (v is None and name == "stability_effort_weight") and not (np.isscalar(v) and 0 < v <= 1):
                 raise ValueError(f"{who}: {name} must lie in (0, 1], got {v!r}")
+        if self.poles is not None and not isinstance(self.poles, DecayFloor):
+            raise ValueError(f"{who}: poles must be a DecayFloor or None, got {type(self.poles).__name__}")
         object.__setattr__(self, "alphas", grid)
         object.__setattr__(self, "stability_alphas", stab)
         # one sample seed per grid point, reused at every continuation step: the same Delta samples
@@ -263,6 +271,13 @@ class ReshapingProblem:
             plants.append(_balanced(control.ss(P.A, P.B, rows[:, None] * P.C, rows[:, None] * P.D)))
             plant_alpha.append(float(scale * a))
         return DesignPlants(tuple(plants), tuple(plant_alpha), tuple(groups), *sizes)
+
+    def pole_regions(self, plant_alphas, extra: int = 0):
+        """``hinfstruct``'s ``poles`` for plants of alphas ``plant_alphas`` followed by ``extra``
+        plants without the requirement (None without a :class:`DecayFloor`)."""
+        if self.poles is None:
+            return None
+        return self.poles.regions(self.reference, plant_alphas) + [None] * int(extra)
 
     def gamma_per_alpha(self, design: StructuredDesign) -> np.ndarray:
         """Worst closed-loop norm of ``design`` over each grid alpha's plants (the stability-only
@@ -327,7 +342,8 @@ class ReshapingProblem:
 
         res = hinfstruct(list(dp.plants), dp.nmeas, dp.ncon, self.order, structure={"A": "tridiagonal"},
                          lpv=list(dp.alphas), starts=starts, seed=seed, initial=initial,
-                         max_iter=max_iter, callback=cb, **self.options)
+                         max_iter=max_iter, callback=cb, poles=self.pole_regions(dp.alphas),
+                         **self.options)
         self._say(f"  gamma {res.gamma:.5g}")
         return res
 
@@ -550,7 +566,8 @@ class ReshapingProblem:
             self._say(f"  {len(extra)} channel plants (outputs x {scale:.4g}); re-tuning from the current K")
             res = hinfstruct(padded + extra, nmeas, ncon, self.order, structure={"A": "tridiagonal"},
                              lpv=list(dp.alphas) + [ch.alpha for ch in channels], starts=1, seed=seed,
-                             initial=K, max_iter=int(phase.iterations), **self.options)
+                             initial=K, max_iter=int(phase.iterations),
+                             poles=self.pole_regions(dp.alphas, len(extra)), **self.options)
             records = tuple(
                 {"alpha": ch.alpha, "real_values": dict(ch.real_values),
                  "scaled_norm": float(res.gammas[len(padded) + k] / scale), "d": [float(x) for x in d]}
@@ -676,7 +693,9 @@ class ReshapingProblem:
                 break
             res = hinfstruct(plants, nmeas, ncon, self.order, structure={"A": "tridiagonal"},
                              lpv=p_alphas, starts=1, seed=seed, initial=K,
-                             max_iter=int(phase.iterations), **self.options)
+                             max_iter=int(phase.iterations),
+                             poles=self.pole_regions(dp.alphas, len(plants) - len(dp.plants)),
+                             **self.options)
         return res, tuple(records)
 
     def _worst_case_plant(self, G, K, alpha, rs, target, rows, nmeas, ncon):
@@ -840,8 +859,9 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                       robust_alphas: Sequence[float] = (), robust_level: float = 0.9,
                       robust_rounds: int = 2, robust_iter: int = 150, robust_max: int = 6,
                       robust_blocks=None, robust_accept: float | None = None, robust_extra: int = 2,
-                      robust_method: str = "channels", verbose: bool = False, progress=None,
-                      workers: int | None = None, **hinfstruct_options) -> ReshapingDesign:
+                      robust_method: str = "channels", poles: DecayFloor | None = None,
+                      verbose: bool = False, progress=None, workers: int | None = None,
+                      **hinfstruct_options) -> ReshapingDesign:
     """Tune the structured LPV controller K(alpha) of eq. (23) on the multi-model problem (27).
 
     The composition of the verbs of :class:`~flexreshape.design.problem.ReshapingProblem`:
@@ -926,6 +946,12 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         rounds are not checked (the constant-D channels alone do not bound mu: in docs/design.md
         four of seven designs ended above 1).
     robust_extra : int
+    poles : DecayFloor, optional
+        The settling requirement as a pole region (:mod:`.pole_floor`): at its alphas, the
+        closed-loop poles that ``K(alpha)`` moves in its band must decay at least ``fraction``
+        times as fast as ``H(alpha)``'s slowest pole there. It joins every tuning (the
+        normalised value is one more term of the minimised maximum); the design's
+        ``structured.poles`` reports it. None (default): no such requirement.
     robust_method : {"channels", "worst_case"}
         The robust phase: ``"channels"`` the constant-D channel plants above
         (:meth:`~ReshapingProblem.robust_stability_phase`); ``"worst_case"`` the paper's loop of
@@ -973,7 +999,7 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                                stability_alphas=stability_alphas, stability_weight=stability_weight,
                                stability_effort_weight=stability_effort_weight,
                                options={"verbose": verbose, "workers": workers, **hinfstruct_options},
-                               progress=progress, workers=workers)
+                               progress=progress, workers=workers, poles=poles)
     if initial is None and continuation:
         res, path = problem.continuation(continuation, step_iter=step_iter, max_iter=max_iter,
                                          starts=starts, growth=growth, seed=rng)

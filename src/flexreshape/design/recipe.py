@@ -1,6 +1,7 @@
 """Design recipes: every setting of the K(alpha) synthesis in one TOML file.
 
-A recipe has the tables ``[problem]``, ``[start]``, ``[tuning]``, ``[levels]`` and ``[robust]``,
+A recipe has the tables ``[problem]``, ``[start]``, ``[tuning]``, ``[poles]``, ``[levels]`` and
+``[robust]``,
 each with every key of :data:`SCHEMA`, and optional ``[quick.<table>]`` tables that override keys
 for ``--quick`` runs. :func:`load_recipe` reads one with :mod:`tomllib` and refuses, in one
 :class:`RecipeError` naming the file and the key, a syntax error, an unknown or missing key, a
@@ -54,6 +55,13 @@ def _boolean(v):
     return None if isinstance(v, bool) else "true or false"
 
 
+def _band(v):
+    if (isinstance(v, list) and len(v) == 2 and all(_number(0)(x) is None for x in v)
+            and v[0] < v[1]):
+        return None
+    return "a list [lo, hi] of two frequencies in Hz with 0 <= lo < hi"
+
+
 def _blocks(v):
     if v in ("auto", "all") or (isinstance(v, list) and v and all(isinstance(x, str) and x for x in v)):
         return None
@@ -84,6 +92,12 @@ SCHEMA = {
         "max_iter": _number(1, integer=True),
         "minimal": _boolean,
         "warm_start": _boolean,
+    },
+    "poles": {
+        "alphas": _alphas,
+        "fraction": _number(0, lo_open=True),
+        "band_hz": _band,
+        "min_damping": _number(0, 1, hi_open=True),
     },
     "levels": {
         "lower_bound": _choice("nominal", "all", "none"),
@@ -142,6 +156,13 @@ class DesignRecipe:
                         stability_weight=float(p["stability_weight"]),
                         stability_effort_weight=float(p["stability_effort_weight"]))
         opts.update(minimal=t["minimal"], warm_start=t["warm_start"])
+        pf = v["poles"]
+        if pf["alphas"]:
+            from .pole_floor import DecayFloor
+
+            opts["poles"] = DecayFloor(tuple(float(a) for a in pf["alphas"]), float(pf["fraction"]),
+                                       tuple(float(b) for b in pf["band_hz"]),
+                                       float(pf["min_damping"]))
         if r["alphas"]:
             opts.update(robust_alphas=tuple(float(a) for a in r["alphas"]),
                         robust_blocks=None if r["blocks"] == "all" else

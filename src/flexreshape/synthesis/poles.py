@@ -2,15 +2,18 @@
 
 A :class:`PoleRegion` asks every *covered* closed-loop pole ``lambda`` for a minimum decay rate
 ``-Re lambda >= min_decay``, a minimum damping ratio ``-Re lambda / |lambda| >= min_damping`` and a
-maximum natural frequency ``|lambda| <= max_frequency``. Its normalised value is
+maximum natural frequency ``|lambda| <= max_frequency``. Its normalised value is the factor by which the worst covered pole
+misses its bounds,
 
-    v(K) = max over covered lambda of max(2 + Re lambda / min_decay,
-                                          2 - zeta(lambda) / min_damping,
+    v(K) = max over covered lambda of max(min_decay / (-Re lambda),
+                                          min_damping / zeta(lambda),
                                           |lambda| / max_frequency)
 
-(each term present only when its bound is set), so that ``v <= 1`` exactly when every covered
-pole lies in the region, as ``gamma <= 1`` for the H-infinity requirements. ``v`` is a spectral-
-abscissa-type function: locally the maximum of smooth functions of simple eigenvalues, whose
+(each term present only when its bound is set; ``+inf`` for a pole with ``Re lambda >= 0``), so
+that ``v <= 1`` exactly when every covered pole lies in the region, as ``gamma <= 1`` for the
+H-infinity requirements, and ``v = 2`` when the slowest pole decays half as fast as asked. ``v`` is
+a spectral-abscissa-type function: locally the maximum of smooth functions of simple eigenvalues,
+whose
 gradients with respect to the controller come from the left and right eigenvectors,
 ``d lambda = y^H B2bar dK C2bar x / (y^H x)`` (the derivative of
 :func:`~flexreshape.synthesis.closed_loop.abscissa_gradient`). In :func:`hinfstruct` it is one
@@ -108,14 +111,19 @@ class PoleRegion:
         """``(v, dv/dRe, dv/dIm)`` per eigenvalue: the largest of the set terms and its gradient."""
         re, im = lam.real, lam.imag
         mod = np.maximum(np.abs(lam), 1e-300)
+        stable = re < 0
+        r = np.where(stable, re, -1.0)  # placeholder where the value is +inf
         cands = []
         if self.min_decay > 0:
             s = self.min_decay
-            cands.append((2.0 + re / s, np.full(re.shape, 1.0 / s), np.zeros(re.shape)))
+            # v = s / (-re): dv/dre = s / re^2
+            cands.append((np.where(stable, -s / r, np.inf), s / (r * r), np.zeros(re.shape)))
         if self.min_damping > 0:
             z = self.min_damping
-            # zeta = -re / |lambda|: d zeta / d re = -im^2 / |lambda|^3, d zeta / d im = re im / |lambda|^3
-            cands.append((2.0 + re / (z * mod), im * im / (z * mod**3), -re * im / (z * mod**3)))
+            # v = z / zeta = -z |lambda| / re: dv/dre = z (|lambda|^2 - re^2) / (|lambda| re^2),
+            # dv/dim = -z im / (|lambda| re)
+            cands.append((np.where(stable, -z * mod / r, np.inf), z * im * im / (mod * r * r),
+                          -z * im / (mod * r)))
         if np.isfinite(self.max_frequency):
             w = self.max_frequency
             cands.append((mod / w, re / (mod * w), im / (mod * w)))
