@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ArgumentError
-from ..synthesis.poles import PoleRegion, PlantPoles
+from ..synthesis.poles import PlantPoles, PoleRegion
 
 __all__ = ["DecayFloor", "pole_summary"]
 

@@ -721,10 +721,10 @@ def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initia
                 x, verified = res.x, polished
     controller, gammas, peaks, absc, _ = verified
     minima = distinct_minima([r.gamma for r in records], [r.poles for r in records])
-    report = () if req is None else pole_report(req, _frozen(controller, alphas, len(plants)))
+    regions = () if req is None else pole_report(req, _frozen(controller, alphas, len(plants)))
     return StructuredDesign(controller, float(np.max(gammas)), gammas, peaks, absc, scale * x,
                             tun, alphas, tuple(records), time.perf_counter() - t_start, minima,
-                            report)
+                            regions)
 
 
 def _pole_requirement(poles, plants, nmeas, ncon, order):

@@ -1,11 +1,11 @@
 """The multi-model objective ``max_i ||F_l(P_i, K(alpha_i))||_inf`` and its subgradient.
 
-Also the stabilisation objective ``max_i max Re eig(Acl_i)``. An optional pole-region requirement
-(:class:`~flexreshape.synthesis.poles.PoleRequirement`) joins the maximum as one more normalised
-function of the closed loops (its value ``<= 1`` when met, as the norms). Both work on the parameter vector of a
-:class:`~flexreshape.synthesis.tunable.TunableStateSpace` or
+Also the stabilisation objective ``max_i max Re eig(Acl_i)``. Both work on the parameter vector of
+a :class:`~flexreshape.synthesis.tunable.TunableStateSpace` or
 :class:`~flexreshape.synthesis.tunable.AffineLPV` and share the closed-loop algebra of
-``closed_loop.py``. Plants of equal dimensions are stacked so that the closed-loop matrices and the
+``closed_loop.py``. An optional pole-region requirement
+(:class:`~flexreshape.synthesis.poles.PoleRequirement`) joins the maximum as one more normalised
+function of the closed loops (its value ``<= 1`` when met, as the norms). Plants of equal dimensions are stacked so that the closed-loop matrices and the
 stability test (eigenvalues) of all of them are computed by batched numpy calls; the H-infinity
 norm of each closed loop is one call of SLICOT ``AB13DD``; the gradient is formed only for the
 plants that attain the maximum (within ``active_tol``).
