@@ -94,13 +94,13 @@ def _poles(P, K):
     return lft, fb
 
 
-@pytest.mark.parametrize("order", [0, 1])
-def test_returned_controller_meets_the_region(order):
+@pytest.mark.parametrize("order, method", [(0, "hybrid"), (1, "hybrid"), (1, "minimax"), (1, "bfgs")])
+def test_returned_controller_meets_the_region(order, method):
     P = _second_order()
     region = PoleRegion(min_decay=1.2)
-    free = hinfstruct(P, 1, 1, order, starts=1, seed=0)
+    free = hinfstruct(P, 1, 1, order, starts=1, seed=0, method=method)
     assert np.max(_poles(P, free.controller)[0].real) > -1.2  # the norm alone leaves a slow pole
-    des = hinfstruct(P, 1, 1, order, starts=1, seed=0, poles=region)
+    des = hinfstruct(P, 1, 1, order, starts=1, seed=0, poles=region, method=method)
     assert des.gamma < 1.0 and des.pole_value <= 1.0
     for lam in _poles(P, des.controller):
         assert np.max(lam.real) <= -1.2 * (1 - 1e-9)
