@@ -22,7 +22,7 @@ BEFORE_FULL = dict(n_samples=0, starts=1, max_iter=900, step_iter=60, lower_boun
 # the quick run: the full run's modal start with four stability alphas, 300 iterations, no
 # full-order levels and no robust phase (docs/getting-started.md, "Quick mode")
 QUICK_CUTS = dict(stability_alphas=(-0.75, -0.25, 0.25, 0.75), max_iter=300, lower_bound="none",
-                  robust_alphas=())
+                  robust_alphas=(), poles=None)
 # added since: the settling requirement of Fig. 19 as a decay floor on every alpha of the design
 POLES = DecayFloor(tuple(np.linspace(-1.0, 1.0, 17)), 0.85, (5.0, 25.0), 0.0)
 
