@@ -11,6 +11,7 @@ for the algorithms and the measured comparison.
 
 from __future__ import annotations
 
+import functools
 import multiprocessing as mp
 import time
 from collections.abc import Callable, Sequence
@@ -20,6 +21,7 @@ import control
 import numpy as np
 
 from ..analysis import hinf_norm
+from ..parallel import map_tasks
 from ..threads import blas_limited
 from .certified import LevelSetWorker
 from .closed_loop import augment, partition
@@ -415,7 +417,8 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
                sampling: bool = False, stability_margin: float = 1e-7,
                frequency_scale: float | None = None, method: str = "hybrid",
                minimal: bool = False, warm_start: bool = False, workers: int = 1,
-               verbose: bool = False, callback: Callable | None = None) -> StructuredDesign:
+               executor=None, verbose: bool = False,
+               callback: Callable | None = None) -> StructuredDesign:
     """Structured (and affine LPV) multi-model H-infinity synthesis by nonsmooth optimisation.
 
     Minimises ``max_i ||F_l(P_i, K(alpha_i))||_inf`` over the free controller entries (paper
@@ -516,10 +519,20 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
         With ``warm_start``, 2 (or more) runs part of the level-set tests of every evaluation in
         a second, forked process (:class:`~flexreshape.synthesis.certified.LevelSetWorker`);
         the result is the same, bit for bit, as with 1 (default: all in this process).
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the starts run (:func:`~flexreshape.parallel.map_tasks`; e.g.
+        :func:`~flexreshape.parallel.local_pool`). Every start is built here, in order (so the
+        random draws are those of a serial run), and then runs as an independent task with a
+        fresh objective: the design is the same, bit for bit, with any executor
+        (``tests/synthesis/test_hinfstruct_executor.py``). None, or a single start: here, one
+        after the other, with ``workers``' level-set worker; in an executor's tasks the level-set
+        tests run in the task's process and ``callback`` is not called (the iterations run
+        elsewhere).
     verbose : bool
-        Print progress (one line per 20 iterations and per start).
+        Print progress (one line per 20 iterations, from the process that runs the start, and
+        one here per start).
     callback : callable, optional
-        ``callback(Progress)`` after every accepted iteration.
+        ``callback(Progress)`` after every accepted iteration (of the starts run here).
 
     Returns
     -------
@@ -559,7 +572,7 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
             return _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initial,
                                init_scale, tol, max_iter, ftol, sampling, stability_margin,
                                frequency_scale, method, minimal, warm_start, verbose, callback,
-                               worker)
+                               worker, executor)
     finally:
         if worker is not None:
             worker.close()
@@ -567,7 +580,7 @@ def hinfstruct(plants, nmeas: int, ncon: int, order: int = 0, *, structure=None,
 
 def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initial, init_scale, tol,
                 max_iter, ftol, sampling, stability_margin, frequency_scale, method, minimal,
-                warm_start, verbose, callback, worker) -> StructuredDesign:
+                warm_start, verbose, callback, worker, executor) -> StructuredDesign:
     """:func:`hinfstruct` once its worker is set up (one BLAS thread: the matrices are small)."""
     t_start = time.perf_counter()
     plants = _check_plants(plants, nmeas, ncon)
@@ -611,85 +624,71 @@ def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initia
     else:
         theta0 = _default_theta(tun, rng, init_scale)
 
-    def report(start, phase):
-        def cb(it, x, f):
-            if callback is not None:
-                callback(Progress(start, phase, it, float(f)))
-            if verbose and it % 20 == 0:
-                print(f"hinfstruct: start {start} {phase} iter {it}: {f:.6g}", flush=True)
-        return cb
-
     options = dict(init_scale=init_scale, tol=tol, max_iter=max_iter, ftol=ftol,
                    stability_margin=stability_margin, frequency_scale=w0, method=method,
                    minimal=minimal, warm_start=warm_start)
     sources = _StartSources(plants, nmeas, ncon, order, structure, lpv, tun, obj, stab, scale,
                             stability_margin, rng, options)
-    records, best = [], (np.inf, None, None)
+    setup = _Setup(tuple((P.A, P.B, P.C, P.D) for P in plants), tuple(aug), nmeas, ncon, order,
+                   structure, None if lpv is None else list(lpv), alphas, tun, scale, theta0,
+                   options, verbose)
+    # every start is built here, in order (the random draws of all starts come from one generator,
+    # as before), and then run as an independent task: a fresh objective, its own theta (and, for
+    # the continuation, its own seed), so the executor changes where it runs, not what it finds
+    slots, tasks = [], []
     for k, kind in enumerate(kinds):
         t_k = time.perf_counter()
+        seed_k = None
         if kind == "initial":
             theta, origin = theta0, ""
         elif kind == "perturbed":
             theta, origin = _random_start(stab, theta0, init_scale, rng, stability_margin), ""
+        elif kind == "continuation":
+            theta, origin = None, sources.continuation_applies()
+            if origin is None:
+                seed_k, origin = rng.integers(2**32), ""
         else:
             theta, origin = sources.get(kind)
-            if theta is None:
-                records.append(StartRecord(k, np.inf, 0, 0, False, f"skipped: {origin}", kind))
-                if verbose:
-                    print(f"hinfstruct: start {k} ({kind}): skipped: {origin}", flush=True)
-                continue
-            origin += "; "
-        iters = evals = 0
-        theta, a0 = _finite_start(stab, theta0, theta)
-        if theta is None:
-            # e.g. a random perturbation whose closed loops overflow: dropped, never fatal
-            records.append(StartRecord(k, np.inf, 0, 1, False,
-                                       f"{origin}dropped: the closed loops are not finite at this "
-                                       f"start", kind))
-            if verbose:
-                print(f"hinfstruct: start {k}: dropped (closed loops not finite)", flush=True)
+            if theta is not None:
+                origin += "; "
+        if theta is None and seed_k is None:
+            slots.append(StartRecord(k, np.inf, 0, 0, False, f"skipped: {origin}", kind))
             continue
-        stabilised = bool(a0 >= -stability_margin)
-        f0 = np.inf if stabilised else obj(theta)[0]
-        if not np.isfinite(f0):
-            # unstable, or stable by the abscissa yet with an infinite objective (a norm routine
-            # that sees a pole on the axis): stabilise with a margin, then try again
-            stabilised = True
-            res = bfgs(stab, theta, max_iter=max_iter, ftol=0.0, gtol=0.0,
-                       target=-10.0 * stability_margin - 1e-4, callback=report(k, "stabilise"))
-            iters, evals = res.iterations, res.evaluations
-            theta = res.x
-            f0 = obj(theta)[0] if res.f < -stability_margin else np.inf
-            evals += 1
-            if not np.isfinite(f0):
-                why = (f"not stabilised (abscissa {res.f:.3g})" if res.f >= -stability_margin
-                       else "dropped: the objective is infinite at the stabilised start")
-                records.append(StartRecord(k, np.inf, iters, evals, True, origin + why, kind))
-                if verbose:
-                    print(f"hinfstruct: start {k}: {why}", flush=True)
-                continue
-        res = _optimise(method, obj, obj_phys, scale, theta, max_iter, ftol, report(k, "hinf"))
-        # the start's gamma as the returned design's: verified on its own closed loops, and the
-        # best start chosen by that verified value (not by the optimiser's own evaluation)
-        verified = _verify(plants, nmeas, ncon, tun, scale * res.x, alphas)
-        gamma_k = float(np.max(verified[1]))
-        records.append(StartRecord(k, gamma_k, iters + res.iterations, evals + res.evaluations,
-                                   stabilised, origin + res.message, kind, verified[4],
-                                   time.perf_counter() - t_k))
+        slots.append(len(tasks))
+        tasks.append(_StartTask(k, kind, theta, origin, seed_k, time.perf_counter() - t_k, setup))
+
+    def said(_, out):
         if verbose:
-            print(f"hinfstruct: start {k} ({kind}): gamma {gamma_k:.6g} after {res.iterations} "
-                  f"iterations ({origin}{res.message})", flush=True)
-        if gamma_k < best[0] or best[1] is None:
-            best = (gamma_k, res.x, verified)
+            r = out[0]
+            done = f"gamma {r.gamma:.6g} after {r.iterations} iterations" if np.isfinite(r.gamma) \
+                else "no stabilising controller"
+            print(f"hinfstruct: start {r.start} ({r.kind}): {done} ({r.message})", flush=True)
+
+    if executor is None or len(tasks) <= 1:
+        # here: the progress callback and the level-set worker (a single start always runs here)
+        outs = map_tasks(functools.partial(_run_start, worker=worker, callback=callback), tasks,
+                         None, on_result=said)
+    else:
+        outs = map_tasks(_run_start, tasks, executor, on_result=said)
+    records, best = [], (np.inf, None, None)
+    for slot in slots:
+        if isinstance(slot, StartRecord):
+            records.append(slot)
+            continue
+        rec, x, checked = outs[slot]
+        records.append(rec)
+        if x is not None and (rec.gamma < best[0] or best[1] is None):
+            best = (rec.gamma, x, checked)
     if best[1] is None:
         raise RuntimeError(
             f"hinfstruct: none of the {len(kinds)} starts found a controller that stabilises every "
             f"plant ({'; '.join(f'start {r.start}: {r.message}' for r in records)}); try more "
             f"starts, another init_scale or a stabilising initial controller"
         )
+    best = (best[0], best[1], (_controller(tun, scale * best[1], alphas), *best[2]))
     _, x, verified = best
     if sampling:
-        res = gradient_sampling(obj, x, rng=rng, callback=report(-1, "sampling"))
+        res = gradient_sampling(obj, x, rng=rng, callback=_reporter(-1, "sampling", callback, verbose))
         if np.isfinite(res.f):
             polished = _verify(plants, nmeas, ncon, tun, scale * res.x, alphas)
             if np.max(polished[1]) < best[0]:
@@ -698,6 +697,113 @@ def _hinfstruct(plants, nmeas, ncon, order, structure, lpv, starts, seed, initia
     minima = distinct_minima([r.gamma for r in records], [r.poles for r in records])
     return StructuredDesign(controller, float(np.max(gammas)), gammas, peaks, absc, scale * x,
                             tun, alphas, tuple(records), time.perf_counter() - t_start, minima)
+
+
+@dataclass(frozen=True, eq=False)
+class _Setup:
+    """What every start's task needs, picklable (python-control's ``StateSpace`` is not: the
+    plants travel as their ``(A, B, C, D)`` arrays and are rebuilt in the task)."""
+
+    plants: tuple
+    aug: tuple
+    nmeas: int
+    ncon: int
+    order: int
+    structure: object
+    lpv: list | None
+    alphas: np.ndarray | None
+    tun: object
+    scale: np.ndarray
+    theta0: np.ndarray
+    options: dict
+    verbose: bool
+
+    def statespaces(self) -> list:
+        return [control.ss(*abcd) for abcd in self.plants]
+
+
+@dataclass(frozen=True, eq=False)
+class _StartTask:
+    """One start: its index and kind, its (scaled) parameter vector, where it came from, the seed
+    of an order continuation (which builds its start in the task), and the time its construction
+    took here (s)."""
+
+    k: int
+    kind: str
+    theta: np.ndarray | None
+    origin: str
+    seed: object
+    built_s: float
+    setup: _Setup
+
+
+def _reporter(start, phase, callback, verbose):
+    def cb(it, x, f):
+        if callback is not None:
+            callback(Progress(start, phase, it, float(f)))
+        if verbose and it % 20 == 0:
+            print(f"hinfstruct: start {start} {phase} iter {it}: {f:.6g}", flush=True)
+    return cb
+
+
+def _run_start(task: _StartTask, worker=None, callback=None):
+    """One start from its task: stabilise if needed, optimise, verify (a :func:`map_tasks` task).
+
+    Returns ``(StartRecord, x, (gammas, peaks, abscissas, poles))``, ``x`` (scaled parameters)
+    and the verification None for a start that was skipped or dropped. A pure function of the
+    task: the objective is built afresh (no peak frequencies carried over from another start).
+    """
+    with blas_limited():
+        return _one_start(task, worker, callback)
+
+
+def _one_start(task, worker, callback):
+    t_k = time.perf_counter() - task.built_s
+    st, k, kind = task.setup, task.k, task.kind
+    opt = st.options
+    margin, max_iter = opt["stability_margin"], opt["max_iter"]
+    obj_phys = MultiModelObjective(list(st.aug), st.tun, st.alphas, stability_margin=margin,
+                                   tol=opt["tol"], warm_start=opt["warm_start"], worker=worker)
+    obj = _Scaled(obj_phys, st.scale)
+    stab = _Scaled(AbscissaObjective(obj_phys), st.scale)
+    theta, origin = task.theta, task.origin
+    if kind == "continuation":
+        theta, origin = _continuation_start(st, task.seed)
+        if theta is None:
+            return StartRecord(k, np.inf, 0, 0, False, f"skipped: {origin}", kind), None, None
+        origin += "; "
+    iters = evals = 0
+    theta, a0 = _finite_start(stab, st.theta0, theta)
+    if theta is None:
+        # e.g. a random perturbation whose closed loops overflow: dropped, never fatal
+        return StartRecord(k, np.inf, 0, 1, False, f"{origin}dropped: the closed loops are not "
+                           f"finite at this start", kind), None, None
+    stabilised = bool(a0 >= -margin)
+    f0 = np.inf if stabilised else obj(theta)[0]
+    if not np.isfinite(f0):
+        # unstable, or stable by the abscissa yet with an infinite objective (a norm routine
+        # that sees a pole on the axis): stabilise with a margin, then try again
+        stabilised = True
+        res = bfgs(stab, theta, max_iter=max_iter, ftol=0.0, gtol=0.0, target=-10.0 * margin - 1e-4,
+                   callback=_reporter(k, "stabilise", callback, st.verbose))
+        iters, evals = res.iterations, res.evaluations
+        theta = res.x
+        f0 = obj(theta)[0] if res.f < -margin else np.inf
+        evals += 1
+        if not np.isfinite(f0):
+            why = (f"not stabilised (abscissa {res.f:.3g})" if res.f >= -margin
+                   else "dropped: the objective is infinite at the stabilised start")
+            return StartRecord(k, np.inf, iters, evals, True, origin + why, kind), None, None
+    res = _optimise(opt["method"], obj, obj_phys, st.scale, theta, max_iter, opt["ftol"],
+                    _reporter(k, "hinf", callback, st.verbose))
+    # the start's gamma as the returned design's: verified on its own closed loops, and the
+    # best start chosen by that verified value (not by the optimiser's own evaluation)
+    plants = st.statespaces()
+    verified = _verify(plants, st.nmeas, st.ncon, st.tun, st.scale * res.x, st.alphas)
+    gamma_k = float(np.max(verified[1]))
+    rec = StartRecord(k, gamma_k, iters + res.iterations, evals + res.evaluations, stabilised,
+                      origin + res.message, kind, verified[4], time.perf_counter() - t_k)
+    return rec, res.x, verified[1:]
 
 
 def _finite_start(stab, theta0, theta, halvings: int = 30):
@@ -760,14 +866,9 @@ def _verify(plants, nmeas, ncon, tun, theta, alphas):
     """Controller for ``theta`` and, per plant, the norm, peak and spectral abscissa of the closed
     loop that ``StateSpace.lft`` builds with it (independent of the optimiser's algebra), the norm
     by :func:`verified_norm` (independent of the optimiser's ``AB13DD``)."""
-    if isinstance(tun, AffineLPV):
-        t0, t1 = tun.split(theta)
-        controller = LPVStateSpace(unpack(tun.K0.matrix(t0), tun.order),
-                                   unpack(tun.K1.matrix(t1), tun.order))
-        Ks = [controller.at(a) for a in alphas]
-    else:
-        controller = tun.statespace(theta)
-        Ks = [controller] * len(plants)
+    controller = _controller(tun, theta, alphas)
+    Ks = [controller.at(a) for a in alphas] if isinstance(tun, AffineLPV) \
+        else [controller] * len(plants)
     gammas, peaks, absc, all_poles = [], [], [], []
     for P, K in zip(plants, Ks, strict=True):
         cl = closed_loop(P, K, nmeas, ncon)
@@ -779,6 +880,15 @@ def _verify(plants, nmeas, ncon, tun, theta, alphas):
         all_poles.append(tuple(complex(p) for p in poles))
     worst = all_poles[int(np.argmax(gammas))]
     return controller, np.array(gammas), np.array(peaks), np.array(absc), worst
+
+
+def _controller(tun, theta, alphas):
+    """The controller (``StateSpace`` or ``LPVStateSpace``) of the parameter vector ``theta``."""
+    if isinstance(tun, AffineLPV):
+        t0, t1 = tun.split(theta)
+        return LPVStateSpace(unpack(tun.K0.matrix(t0), tun.order),
+                             unpack(tun.K1.matrix(t1), tun.order))
+    return tun.statespace(theta)
 
 
 _KINDS = ("hinfsyn", "continuation", "initial", "random", "perturbed")
@@ -811,8 +921,9 @@ def _start_kinds(starts) -> list[str]:
 
 
 class _StartSources:
-    """The starts of kinds ``"hinfsyn"``, ``"random"`` and ``"continuation"``, as scaled parameter
-    vectors with a note on where each came from (``(None, why)`` when the kind does not apply)."""
+    """The starts of kinds ``"hinfsyn"`` and ``"random"``, as scaled parameter vectors with a note
+    on where each came from (``(None, why)`` when the kind does not apply); whether an order
+    continuation applies (it builds its start in its task, :func:`_continuation_start`)."""
 
     def __init__(self, plants, nmeas, ncon, order, structure, lpv, tun, obj, stab, scale, margin,
                  rng, options):
@@ -824,8 +935,7 @@ class _StartSources:
         self._output = ~tun.in_state_equation()
 
     def get(self, kind):
-        return {"hinfsyn": self._hinfsyn, "random": self._random,
-                "continuation": self._continuation}[kind]()
+        return {"hinfsyn": self._hinfsyn, "random": self._random}[kind]()
 
     def _hinfsyn(self):
         if self._central is None:
@@ -858,27 +968,33 @@ class _StartSources:
                 return xj, f"random at the plant's time scales, output x 2^-{j}"
         return x, "random at the plant's time scales (not stabilising)"
 
-    def _continuation(self):
+    def continuation_applies(self):
+        """None when an order continuation can build a start here, else why not."""
         if self.order < 1 or not (self.structure is None or isinstance(self.structure, dict)):
-            return None, ("continuation needs order >= 1 and structure None or a dict, got order "
-                          f"{self.order}")
-        opts = dict(self.options, structure=self.structure, lpv=self.lpv)
-        seed = self.rng.integers(2**32)
-        d = hinfstruct(self.plants, self.nmeas, self.ncon, 0, starts=("hinfsyn", "initial"),
-                       seed=seed, **opts)
-        path = [f"{d.gamma:.6g}"]
-        for k in range(1, self.order):
-            try:
-                d = hinfstruct(self.plants, self.nmeas, self.ncon, k, starts=1, seed=seed,
-                               initial=_appended(d.controller), **opts)
-            except ValueError as exc:
-                return None, f"continuation stopped at order {k}: {exc}"
-            path.append(f"{d.gamma:.6g}")
+            return ("continuation needs order >= 1 and structure None or a dict, got order "
+                    f"{self.order}")
+        return None
+
+
+def _continuation_start(st: _Setup, seed):
+    """The order continuation's start (scaled) and its note, from designs of orders
+    ``0, ..., order - 1`` seeded by ``seed``; ``(None, why)`` if the continuation stops."""
+    opts = dict(st.options, structure=st.structure, lpv=st.lpv)
+    plants = st.statespaces()
+    d = hinfstruct(plants, st.nmeas, st.ncon, 0, starts=("hinfsyn", "initial"), seed=seed, **opts)
+    path = [f"{d.gamma:.6g}"]
+    for k in range(1, st.order):
         try:
-            x = _initial_theta(self.tun, _appended(d.controller)) / self.scale
-        except (ValueError, TypeError) as exc:
-            return None, f"continuation does not fit the structure: {exc}"
-        return x, f"order continuation (gammas {' -> '.join(path)})"
+            d = hinfstruct(plants, st.nmeas, st.ncon, k, starts=1, seed=seed,
+                           initial=_appended(d.controller), **opts)
+        except ValueError as exc:
+            return None, f"continuation stopped at order {k}: {exc}"
+        path.append(f"{d.gamma:.6g}")
+    try:
+        x = _initial_theta(st.tun, _appended(d.controller)) / st.scale
+    except (ValueError, TypeError) as exc:
+        return None, f"continuation does not fit the structure: {exc}"
+    return x, f"order continuation (gammas {' -> '.join(path)})"
 
 
 # coupling of the state appended by the order continuation: at 1e-3 the gradient with respect to
