@@ -10,14 +10,28 @@ Tasks are shipped by pickling (cloudpickle on dask): ``func`` must be importable
 (a module-level function of an installed package) and the items and results picklable. Within a
 task the BLAS is single-threaded (:mod:`flexreshape.threads`), so a worker process per core is the
 intended layout (``LocalCluster(n_workers=cores, threads_per_worker=1)``).
+
+Inputs that many tasks share and that hold python-control systems go into a :class:`Shared`:
+python-control's ``StateSpace`` does not pickle (a lambda in its ``__init__``, control 0.10.2), and
+a :class:`Shared` pickles its value once, with each ``StateSpace`` reduced to its matrices, sample
+time and signal names (a private dispatch table of its own pickler: nothing is registered
+globally), and unpickles it once per worker process; :func:`shared_map` is :func:`map_tasks` with
+such inputs. :func:`chain_tasks` (:func:`shared_chain`) runs two-step tasks whose second steps
+start as soon as their first steps end.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import io
 import os
+import pickle
+from collections import OrderedDict
 from contextlib import contextmanager
 
-__all__ = ["SCHEDULER_ENV", "WORKERS_ENV", "local_pool", "map_tasks", "usable_cores"]
+__all__ = ["SCHEDULER_ENV", "WORKERS_ENV", "Shared", "chain_tasks", "local_pool", "map_tasks",
+           "shared_chain", "shared_map", "usable_cores"]
 
 #: Environment variable: number of worker processes of :func:`local_pool` (default: usable cores).
 WORKERS_ENV = "FLEXRESHAPE_WORKERS"
@@ -84,6 +98,180 @@ def map_tasks(func, items, executor=None, on_result=None):
         if on_result is not None:
             on_result(i, out[-1])
     return out
+
+
+def chain_tasks(first, then, items, executor=None) -> list:
+    """``[then(item, first(item)) for item in items]``, each ``then`` started as soon as its
+    ``first`` has finished (two-step tasks of unequal lengths keep every worker busy).
+
+    Parameters and errors as :func:`map_tasks` (``first``'s results travel to ``then``: they must
+    pickle). On a dask ``Client`` the second step is submitted with the first's future as its
+    argument (the scheduler starts it when the first ends, on the worker that holds the result);
+    on a ``concurrent.futures`` Executor it is submitted here as each first step completes.
+    """
+    import concurrent.futures as cf
+
+    items = list(items)
+    if executor is None:
+        return [then(item, first(item)) for item in items]
+    if not callable(getattr(executor, "submit", None)):
+        raise TypeError(
+            "executor must be None, a concurrent.futures Executor or a dask.distributed Client "
+            f"(an object with submit), got {type(executor).__name__}"
+        )
+    if callable(getattr(executor, "gather", None)):
+        firsts = [executor.submit(first, item, pure=False) for item in items]
+        seconds = [executor.submit(then, item, f, pure=False)
+                   for item, f in zip(items, firsts, strict=True)]
+        return list(executor.gather(seconds))
+    firsts = {executor.submit(first, item): k for k, item in enumerate(items)}
+    seconds = {}
+    for f in cf.as_completed(firsts):
+        k = firsts[f]
+        seconds[k] = executor.submit(then, items[k], f.result())
+    return [seconds[k].result() for k in range(len(items))]
+
+
+def _statespace(A, B, C, D, dt, inputs, outputs, states, name):
+    import control
+
+    return control.StateSpace(A, B, C, D, dt, inputs=inputs, outputs=outputs, states=states,
+                              name=name)
+
+
+def _reduce_statespace(S):
+    return _statespace, (S.A, S.B, S.C, S.D, S.dt, list(S.input_labels), list(S.output_labels),
+                         list(S.state_labels), S.name)
+
+
+# values of Shared already unpickled in this process (a worker keeps the last few)
+_UNPICKLED: OrderedDict = OrderedDict()
+_KEEP = 4
+
+
+class Shared:
+    """A value that many tasks read, pickled once: ``Shared(inputs)`` in the items, ``.value`` in
+    the task.
+
+    The value is pickled when the holder is first pickled (not at all when the tasks run here),
+    with every python-control ``StateSpace`` in it reduced to ``(A, B, C, D, dt)`` and its input,
+    output and state names and rebuilt from them (the same matrices, bit for bit); other objects
+    pickle as usual. In a worker the bytes are unpickled at the first ``.value`` and kept (the
+    last four values, by the SHA-256 of their bytes), so the tasks of one map pay it once per
+    process. The value should be read, not changed, in the tasks.
+
+    Parameters
+    ----------
+    value : object
+        Anything picklable once its ``StateSpace`` objects are reduced (no lambdas or open files:
+        e.g. a progress callback must be left out).
+    """
+
+    def __init__(self, value):
+        self._value = value
+        self._blob = None
+        self._key = None
+
+    @property
+    def value(self):
+        """The value (here: the object given; in a worker: its unpickled copy)."""
+        if self._value is not _MISSING:
+            return self._value
+        got = _UNPICKLED.get(self._key, _MISSING)
+        if got is _MISSING:
+            got = pickle.loads(self._blob)
+            _UNPICKLED[self._key] = got
+            while len(_UNPICKLED) > _KEEP:
+                _UNPICKLED.popitem(last=False)
+        else:
+            _UNPICKLED.move_to_end(self._key)
+        self._value = got
+        return got
+
+    @property
+    def nbytes(self) -> int:
+        """Size of the pickled value (bytes), pickling it now if needed."""
+        return len(self._pickled())
+
+    def _pickled(self) -> bytes:
+        if self._blob is None:
+            import control
+
+            buf = io.BytesIO()
+            pickler = pickle.Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL)
+            pickler.dispatch_table = {control.StateSpace: _reduce_statespace}
+            pickler.dump(self._value)
+            self._blob = buf.getvalue()
+            self._key = hashlib.sha256(self._blob).hexdigest()
+        return self._blob
+
+    def __getstate__(self):
+        return {"blob": self._pickled(), "key": self._key}
+
+    def __setstate__(self, state):
+        self._blob, self._key, self._value = state["blob"], state["key"], _MISSING
+
+
+_MISSING = object()
+
+
+def shared_map(func, items, inputs: dict, executor=None, on_result=None) -> list:
+    """``[func(inputs, item) for item in items]``, run where ``executor`` says.
+
+    Parameters
+    ----------
+    func : callable
+        A module-level function of the shared inputs and one item.
+    items : iterable
+        Picklable task items.
+    inputs : dict
+        The shared inputs; with an executor they travel in one :class:`Shared`
+        (``StateSpace`` objects may be among them, callables defined in a function may not).
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        As :func:`map_tasks`; None (or a single item) runs the tasks here, on ``inputs``
+        themselves.
+    on_result : callable(index, result), optional
+        As :func:`map_tasks`'s (here, in item order).
+
+    Returns
+    -------
+    list
+        In the order of ``items``.
+
+    Raises
+    ------
+    TypeError
+        An ``executor`` without ``submit``.
+    """
+    items = list(items)
+    if executor is None or len(items) <= 1:
+        return map_tasks(functools.partial(func, inputs), items, None, on_result=on_result)
+    return map_tasks(_Call(func, Shared(inputs)), items, executor, on_result=on_result)
+
+
+def shared_chain(first, then, items, inputs: dict, executor=None) -> list:
+    """``[then(inputs, item, first(inputs, item)) for item in items]``, each ``then`` started as
+    soon as its ``first`` has finished (:func:`chain_tasks`), so that two-step tasks of unequal
+    lengths keep every worker busy.
+
+    Parameters and errors as :func:`shared_map`; ``first``'s results must pickle.
+    """
+    items = list(items)
+    if executor is None:
+        return [then(inputs, item, first(inputs, item)) for item in items]
+    held = Shared(inputs)
+    return chain_tasks(_Call(first, held), _Call(then, held), items, executor)
+
+
+class _Call:
+    """``func(shared.value, *args)``: a picklable task of :func:`shared_map` (``func`` is pickled
+    by reference, the shared inputs once per map)."""
+
+    def __init__(self, func, shared: Shared):
+        self.func, self.shared = func, shared
+
+    def __call__(self, *args):
+        return self.func(self.shared.value, *args)
 
 
 def usable_cores() -> int:

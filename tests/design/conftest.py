@@ -28,3 +28,13 @@ def small():
     H = reference_model(G, [ModeTarget(0, 1, 10.0, 12.0), ModeTarget(1, -1, 5.0)])
     G_exp = synthetic.uncertain_plant(SMALL_MODES, n_uncertain_modes=2)
     return {"G": G, "G_exp": G_exp, "H": H, "W": design_weights(synthetic.noise_weight(), 0.05)}
+
+
+@pytest.fixture(scope="session")
+def spawn_pool():
+    """Two spawn worker processes (fresh interpreters: nothing reaches them but what is pickled)."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    with cf.ProcessPoolExecutor(max_workers=2, mp_context=mp.get_context("spawn")) as ex:
+        yield ex

@@ -226,15 +226,15 @@ def test_limit_sweep_warns_when_no_controller_can_meet_the_requirements(small):
     assert sw.limit[0] < 1.0
 
 
-def test_limit_sweep_over_two_workers_is_the_serial_sweep_and_matches_each_alpha(small):
+def test_limit_sweep_in_a_spawn_pool_is_the_serial_sweep_and_matches_each_alpha(small, spawn_pool):
     from flexreshape.analysis import hinf_norm
     from flexreshape.design import closed_loop, generalized_plant, limit_sweep, performance_limit
     from flexreshape.design.problem import ReshapingProblem
 
     K = ReshapingProblem(small["G_exp"], small["H"], small["W"], order=2).initial_controller(seed=0)
     alphas = np.linspace(-1.0, 1.0, 5)
-    ref = limit_sweep(small["G_exp"], small["H"], small["W"], alphas, K, workers=1)
-    got = limit_sweep(small["G_exp"], small["H"], small["W"], alphas, K, workers=2)
+    ref = limit_sweep(small["G_exp"], small["H"], small["W"], alphas, K)
+    got = limit_sweep(small["G_exp"], small["H"], small["W"], alphas, K, executor=spawn_pool)
     for name in ("alphas", "limit", "limit_frequency_hz", "achieved", "achieved_frequency_hz"):
         assert np.array_equal(getattr(got, name), getattr(ref, name), equal_nan=True)
     # each entry is the one-alpha computation (the sweep's bookkeeping keeps the alpha order)

@@ -22,7 +22,6 @@ from .figures import (
     figure13_sensitivity,
 )
 from .limits import bode_sensitivity_integral, limit_sweep, loop_sensitivity
-from .pool import default_workers
 from .reference import ReferenceModel
 from .synthesis import ReshapingDesign
 from .weights import DesignWeights
@@ -32,7 +31,7 @@ __all__ = ["write_design_artifacts"]
 
 def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: DesignWeights,
                            design: ReshapingDesign, *, dt: float = 5e-4, G_exp=None,
-                           sweep_alphas=None, figure_formats=None, workers: int | None = None) -> dict:
+                           sweep_alphas=None, figure_formats=None, executor=None) -> dict:
     """Write ``figures/fig11_reference``, ``fig12_controller``, ``fig13_sensitivity`` (in
     ``figure_formats``), ``controller.json`` and ``controller.c`` under ``out_dir``; return the
     summary for ``summary.json``.
@@ -56,9 +55,9 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
         Default: 21 values from -1 to 1 (the mu sweep's grid).
     figure_formats : str, sequence of str or None
         Formats of the figures (:func:`~flexreshape.figure_files.figure_formats`; None: PNG).
-    workers : int, optional
-        Processes of the sweep (:func:`limit_sweep`'s ``workers``; default: the cores this
-        process may use). The numbers do not depend on it.
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the sweep's alphas run (:func:`limit_sweep`'s ``executor``; None: here). The
+        numbers do not depend on it.
 
     Returns
     -------
@@ -107,8 +106,7 @@ def write_design_artifacts(out_dir, G_yu, reference: ReferenceModel, weights: De
     sweep = {}
     if G_exp is not None:
         alphas = np.linspace(-1.0, 1.0, 21) if sweep_alphas is None else sweep_alphas
-        sw = limit_sweep(G_exp, reference, weights, alphas, design.controller,
-                         workers=default_workers() if workers is None else workers)
+        sw = limit_sweep(G_exp, reference, weights, alphas, design.controller, executor=executor)
         arts.extend(figure13_performance_limit(figs / "fig13_performance_limit.png", G_exp, reference,
                                                weights, design.controller, sw, gamma=design.gamma,
                                                formats=fmt))

@@ -469,7 +469,7 @@ class LimitSweep:
 
 
 def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=None, *,
-                warn: bool = True, workers: int = 1) -> LimitSweep:
+                warn: bool = True, executor=None) -> LimitSweep:
     """:func:`performance_limit` over frozen alphas, with the achieved nominal norm beside it.
 
     The design enforces its constraints at a grid of alphas (paper §3.1); this sweep checks the
@@ -486,8 +486,8 @@ def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=Non
         ``K(alpha)`` with ``at(alpha)``; without it only the limit is computed.
     warn : bool
         Emit :class:`RequirementConflictWarning` where the limit exceeds 1.
-    workers : int
-        Processes over which the alphas are shared out (:func:`~flexreshape.design.pool.forked_map`);
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the alphas' tasks run (:func:`~flexreshape.design.pool.shared_map`; None: here);
         the result does not depend on it.
 
     Returns
@@ -505,15 +505,15 @@ def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=Non
         As :func:`~flexreshape.design.generalized_plant`; ArgumentError for an empty ``alphas``; a controller
         without ``at``.
     """
-    from .pool import forked_map
+    from .pool import shared_map
 
     a = np.asarray(alphas, dtype=float).ravel()
     if a.size == 0:
         raise ArgumentError("alphas must hold at least one value")
     if controller is not None and not callable(getattr(controller, "at", None)):
         raise TypeError(f"controller must have an at(alpha) method, got {type(controller).__name__}")
-    per = forked_map(_sweep_point, a.tolist(), {"sweep": (G_exp, reference, weights, controller)},
-                     workers)
+    per = shared_map(_sweep_point, a.tolist(), {"sweep": (G_exp, reference, weights, controller)},
+                     executor)
     lim, flim, ach, fach = (list(v) for v in zip(*per, strict=True))
     lim = np.array(lim)
     if warn and np.any(lim > 1.0):
@@ -528,16 +528,14 @@ def limit_sweep(G_exp, reference, weights: DesignWeights, alphas, controller=Non
     return LimitSweep(a, lim, np.array(flim), np.array(ach), np.array(fach))
 
 
-def _sweep_point(alpha: float):
+def _sweep_point(inputs: dict, alpha: float):
     """``(limit peak, its Hz, achieved norm, its Hz)`` of :func:`limit_sweep` at one alpha (a
-    :func:`~flexreshape.design.pool.forked_map` task; the achieved pair is None without a
+    :func:`~flexreshape.design.pool.shared_map` task; the achieved pair is None without a
     controller)."""
     from flexreshape.analysis import hinf_norm
 
     from .plant import closed_loop, generalized_plant
-    from .pool import shared
-
-    G_exp, reference, weights, controller = shared("sweep")
+    G_exp, reference, weights, controller = inputs["sweep"]
     gp = generalized_plant(G_exp, reference, weights, alpha=alpha, epsilon=0.0)
     L = performance_limit(gp)
     if controller is None:

@@ -32,7 +32,7 @@ from flexreshape.synthesis import LPVStateSpace, StructuredDesign, hinfstruct
 from flexreshape.uncertain import UncertainSystem
 
 from .plant import generalized_plant
-from .pool import default_workers, forked_chain, forked_map, shared
+from .pool import default_workers, for_tasks, shared_chain, shared_map
 from .synthesis import ReshapingDesign, _balanced, _worst_norm, full_order_bound, modal_initial
 from .weights import DesignWeights
 
@@ -165,10 +165,11 @@ class ReshapingProblem:
         Further keywords of :func:`~flexreshape.synthesis.hinfstruct` (``minimal``, ``verbose``).
     progress : callable(str), optional
         Receives a line per step and every 25 optimiser iterations.
-    workers : int, optional
-        Processes for the independent per-alpha analyses of the robust phases and the per-plant
-        levels (:func:`~flexreshape.design.pool.forked_map`; default: the cores this process may
-        use; 1: all in this process). The results do not depend on it.
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the independent tasks run: the per-alpha analyses of the robust phases, the
+        per-plant levels (:func:`~flexreshape.design.pool.shared_map`) and the starts of
+        :meth:`tune` (:func:`~flexreshape.synthesis.hinfstruct`'s ``executor``). None: here, one
+        after the other. The results do not depend on it.
 
     Raises
     ------
@@ -193,7 +194,7 @@ class ReshapingProblem:
     stability_effort_weight: float | None = None
     options: dict = field(default_factory=dict)
     progress: Callable[[str], None] | None = None
-    workers: int | None = None
+    executor: object = field(default=None, repr=False, compare=False)
     sample_seeds: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -327,7 +328,7 @@ class ReshapingProblem:
 
         res = hinfstruct(list(dp.plants), dp.nmeas, dp.ncon, self.order, structure={"A": "tridiagonal"},
                          lpv=list(dp.alphas), starts=starts, seed=seed, initial=initial,
-                         max_iter=max_iter, callback=cb, **self.options)
+                         max_iter=max_iter, callback=cb, executor=self.executor, **self.options)
         self._say(f"  gamma {res.gamma:.5g}")
         return res
 
@@ -409,8 +410,13 @@ class ReshapingProblem:
 
     def _robust_stabilities(self, controller: LPVStateSpace, alphas) -> list:
         """:meth:`_coarse_robust_stability`'s ``rs`` at each of ``alphas`` (in worker processes)."""
-        return forked_map(_robust_task, [float(a) for a in alphas],
-                          {"problem": self, "controller": controller}, self.workers)
+        return shared_map(_robust_task, [float(a) for a in alphas], self._task_inputs(controller),
+                          self.executor)
+
+    def _task_inputs(self, controller) -> dict:
+        """The shared inputs of the per-alpha tasks (the problem without its callback)."""
+        return {"problem": for_tasks(self) if self.executor is not None else self,
+                "controller": controller}
 
     def acceptance_mu(self, controller: LPVStateSpace, alphas) -> tuple[float, float]:
         """Acceptance test of requirement R1: the largest mu upper bound over ``alphas``.
@@ -438,8 +444,8 @@ class ReshapingProblem:
         ``info.Sensitivity``) at the critical frequency of some alpha, most sensitive first."""
         real = {b.name for b in self.G_exp.blocks if b.kind == "real"}
         names: dict = {}
-        found = forked_chain(_robust_task, _sensitivity_task, [float(a) for a in alphas],
-                             {"problem": self, "controller": controller}, self.workers)
+        found = shared_chain(_robust_task, _sensitivity_task, [float(a) for a in alphas],
+                             self._task_inputs(controller), self.executor)
         for a, got in zip(alphas, found, strict=True):
             if got is None:
                 continue  # no margin to share out: the nominal loop itself is unstable
@@ -733,9 +739,9 @@ class ReshapingProblem:
         lb = np.full(self.alphas.size, np.nan)
         reported = np.full(self.alphas.size, np.nan)
         tasks = [(k, i) for k, g in enumerate(dp.groups) for i in (g[:1] if which == "nominal" else g)]
-        levels = forked_map(_level_task, [i for _, i in tasks],
+        levels = shared_map(_level_task, [i for _, i in tasks],
                             {"plants": dp.plants, "sizes": (dp.nmeas, dp.ncon), "runs": runs},
-                            self.workers)
+                            self.executor)
         for k in range(len(dp.groups)):
             vals = []
             for (kk, _), got in zip(tasks, levels, strict=True):
@@ -776,33 +782,33 @@ class ReshapingProblem:
                              for i in (g[:1] if which == "nominal" else g)) for g in dp.groups])
 
 
-def _level_task(i: int):
+def _level_task(inputs: dict, i: int):
     """:func:`full_order_bound` of plant ``i`` (its ValueError's message when SB10AD fails; a
-    :func:`forked_map` task)."""
-    nmeas, ncon = shared("sizes")
+    :func:`shared_map` task)."""
+    nmeas, ncon = inputs["sizes"]
     try:
-        return full_order_bound(shared("plants")[i], nmeas, ncon, runs=shared("runs"))
+        return full_order_bound(inputs["plants"][i], nmeas, ncon, runs=inputs["runs"])
     except ValueError as exc:
         return str(exc)
 
 
-def _robust_task(alpha: float):
-    """``rs`` of :meth:`ReshapingProblem._coarse_robust_stability` (a :func:`forked_map` task)."""
-    return shared("problem")._coarse_robust_stability(shared("controller"), alpha)[1]
+def _robust_task(inputs: dict, alpha: float):
+    """``rs`` of :meth:`ReshapingProblem._coarse_robust_stability` (a :func:`shared_map` task)."""
+    return inputs["problem"]._coarse_robust_stability(inputs["controller"], alpha)[1]
 
 
-def _sensitivity_task(alpha: float, rs):
+def _sensitivity_task(inputs: dict, alpha: float, rs):
     """``(mu peak, critical frequency, margin sensitivity)`` of the loop at ``alpha`` for
     :meth:`ReshapingProblem.limiting_blocks`, from its ``rs`` (:func:`_robust_task`; None:
-    unstable nominal loop; the second step of a :func:`forked_chain` task)."""
+    unstable nominal loop; the second step of a :func:`shared_chain` task)."""
     from flexreshape.analysis.sensitivity import margin_sensitivity
 
     from .robustness import design_closed_loop
 
     if rs is None:
         return None
-    p = shared("problem")
-    M = design_closed_loop(p.G_exp, p.reference, p.weights, shared("controller"), float(alpha))
+    p = inputs["problem"]
+    M = design_closed_loop(p.G_exp, p.reference, p.weights, inputs["controller"], float(alpha))
     return float(np.max(rs.mu_upper)), float(rs.critical_frequency), \
         margin_sensitivity(M, [rs.critical_frequency])
 
@@ -841,7 +847,8 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                       robust_rounds: int = 2, robust_iter: int = 150, robust_max: int = 6,
                       robust_blocks=None, robust_accept: float | None = None, robust_extra: int = 2,
                       robust_method: str = "channels", verbose: bool = False, progress=None,
-                      workers: int | None = None, **hinfstruct_options) -> ReshapingDesign:
+                      workers: int | None = None, executor=None,
+                      **hinfstruct_options) -> ReshapingDesign:
     """Tune the structured LPV controller K(alpha) of eq. (23) on the multi-model problem (27).
 
     The composition of the verbs of :class:`~flexreshape.design.problem.ReshapingProblem`:
@@ -940,9 +947,13 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
         Receives a line per continuation step and every 25 optimiser iterations (the pipeline
         stage logs them).
     workers : int, optional
-        Processes for the independent work (:class:`ReshapingProblem`'s ``workers``, and
-        :func:`~flexreshape.synthesis.hinfstruct`'s level-set tests); default: the cores this
-        process may use. The design does not depend on it.
+        Processes of :func:`~flexreshape.synthesis.hinfstruct`'s level-set tests (a forked
+        worker, ``workers`` of hinfstruct); default: the cores this process may use. The design
+        does not depend on it.
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the independent tasks run (:class:`ReshapingProblem`'s ``executor``: the per-alpha
+        robust analyses, the levels, the starts of a multi-start tuning); None: here. The design
+        does not depend on it.
     **hinfstruct_options
         Further keywords of :func:`~flexreshape.synthesis.hinfstruct` (e.g. ``method``).
 
@@ -973,7 +984,7 @@ def design_controller(G_exp, reference, weights: DesignWeights, *,
                                stability_alphas=stability_alphas, stability_weight=stability_weight,
                                stability_effort_weight=stability_effort_weight,
                                options={"verbose": verbose, "workers": workers, **hinfstruct_options},
-                               progress=progress, workers=workers)
+                               progress=progress, executor=executor)
     if initial is None and continuation:
         res, path = problem.continuation(continuation, step_iter=step_iter, max_iter=max_iter,
                                          starts=starts, growth=growth, seed=rng)
