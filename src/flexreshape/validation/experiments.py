@@ -29,6 +29,7 @@ import numpy as np
 
 from flexreshape.errors import ArgumentError
 from flexreshape.ident.excitation import ExcitationSchedule, Phase
+from flexreshape.parallel import shared_map
 from flexreshape.runtime import LPVController
 from flexreshape.testbed import EsaTestbed, Recording, linear_controller
 
@@ -229,7 +230,8 @@ def run_closed_loop(testbed: EsaTestbed, controller, r, alpha: float, *, path: s
 
 def closed_loop_experiments(testbed: EsaTestbed, controller, schedule: ExcitationSchedule,
                             alphas: Sequence[float] = PAPER_ALPHAS, *, path: str = "exact", seed=0,
-                            out_dir=None) -> dict[float, tuple[ClosedLoopExperiment, ...]]:
+                            out_dir=None, executor=None,
+                            on_result=None) -> dict[float, tuple[ClosedLoopExperiment, ...]]:
     """The paper's closed-loop experiments: every schedule experiment as r, at every alpha.
 
     Parameters
@@ -247,7 +249,16 @@ def closed_loop_experiments(testbed: EsaTestbed, controller, schedule: Excitatio
         Disturbance seeds are derived from it per experiment, the same for every alpha: the runs
         at different alphas see the same disturbance realisation.
     out_dir : str or Path, optional
-        Recordings go to ``out_dir/closed_loop_a{alpha:+.2f}_e{j}``.
+        Recordings go to ``out_dir/closed_loop_a{alpha:+.2f}_e{j}`` (written by the process that
+        runs the experiment: with a cluster, a directory every worker can write).
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the experiments run, one task per (alpha, schedule experiment)
+        (:func:`~flexreshape.parallel.shared_map`: the twin, the controller and the schedule
+        travel once per worker). Each run's disturbance comes from its own seed, so the
+        recordings are the same, bit for bit, with any executor
+        (``tests/validation/test_validation_executor.py``).
+    on_result : callable(), optional
+        Called here after each experiment's result is in (progress reports).
 
     Returns
     -------
@@ -274,13 +285,20 @@ def closed_loop_experiments(testbed: EsaTestbed, controller, schedule: Excitatio
         raise ArgumentError(f"alphas must be a non-empty sequence of finite numbers, got {alphas!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise TypeError(f"seed must be an integer, got {type(seed).__name__}")
-    out = {}
-    for al in a:
-        runs = []
-        for j, u in enumerate(schedule.u):
-            rec_dir = None if out_dir is None else Path(out_dir) / f"closed_loop_a{al:+.2f}_e{j}"
-            runs.append(run_closed_loop(testbed, controller, u, float(al), path=path,
-                                        phases=schedule.phases, seed=[int(seed), 7, j], out=rec_dir,
-                                        meta={"experiment": j}))
-        out[float(al)] = tuple(runs)
-    return out
+    jobs = [(float(al), j, None if out_dir is None else str(Path(out_dir) / f"closed_loop_a{al:+.2f}_e{j}"))
+            for al in a for j in range(len(schedule.u))]
+    inputs = {"testbed": testbed, "controller": controller, "schedule": schedule, "path": path,
+              "seed": int(seed)}
+    done = shared_map(_experiment_task, jobs, inputs, executor,
+                      on_result=None if on_result is None else (lambda i, r: on_result()))
+    n = len(schedule.u)
+    return {float(al): tuple(done[k * n:(k + 1) * n]) for k, al in enumerate(a)}
+
+
+def _experiment_task(inputs: dict, job) -> ClosedLoopExperiment:
+    """Schedule experiment ``j`` at ``alpha`` (a :func:`closed_loop_experiments` task)."""
+    alpha, j, rec_dir = job
+    schedule = inputs["schedule"]
+    return run_closed_loop(inputs["testbed"], inputs["controller"], schedule.u[j], alpha,
+                           path=inputs["path"], phases=schedule.phases, seed=[inputs["seed"], 7, j],
+                           out=rec_dir, meta={"experiment": j})

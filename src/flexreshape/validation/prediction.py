@@ -37,7 +37,8 @@ from flexreshape.uncertain import UncertainSystem
 
 from .controller import frozen_controller
 
-__all__ = ["PredictedResponse", "scale_uncertainty", "predicted_closed_loop", "loop_responses"]
+__all__ = ["PredictedResponse", "band_samples", "scale_uncertainty", "predicted_closed_loop",
+           "loop_responses"]
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,33 @@ def scale_uncertainty(G: UncertainSystem, epsilon: float) -> UncertainSystem:
     return G.scaled(eps)
 
 
+def band_samples(plant, epsilon: float, n_samples: int, rng=None) -> list:
+    """The plant instances of :func:`predicted_closed_loop`'s band: ``n_samples`` draws of
+    ``plant.scaled(epsilon)`` (``UncertainSystem.sample``), none for a ``StateSpace`` plant, for
+    ``n_samples = 0`` or ``epsilon = 0``.
+
+    Drawing them apart from the evaluation lets several predictions share one generator in a
+    fixed order while their evaluations run as independent tasks (``validation.run``).
+
+    Raises
+    ------
+    TypeError
+        A plant that is neither an UncertainSystem nor a control.StateSpace.
+    ArgumentError
+        ``epsilon`` outside [0, 1] or ``n_samples`` not an integer >= 0.
+    """
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 0:
+        raise ArgumentError(f"n_samples must be an integer >= 0, got {n_samples!r}")
+    if isinstance(plant, control.StateSpace):
+        return []
+    if not isinstance(plant, UncertainSystem):
+        raise TypeError(f"plant must be an UncertainSystem or a control.StateSpace, got {type(plant).__name__}")
+    eps = float(epsilon)
+    if not (np.isfinite(eps) and 0.0 <= eps <= 1.0):
+        raise ArgumentError(f"epsilon must lie in [0, 1], got {epsilon!r}")
+    return plant.scaled(eps).sample(int(n_samples), rng) if n_samples and eps > 0 else []
+
+
 def _plant_response(G: control.StateSpace, f_hz: np.ndarray, T: float, mode: str) -> np.ndarray:
     """G at the frequencies as the sampled loop sees it, (n_freq, 2)."""
     if not isinstance(G, control.StateSpace) or G.ninputs != 2 or G.noutputs != 1:
@@ -163,7 +191,8 @@ def loop_responses(Gf: np.ndarray, Kf: np.ndarray, zd: np.ndarray):
 
 def predicted_closed_loop(plant, controller, alpha: float, f_hz, *, epsilon: float = 0.1,
                           n_samples: int = 40, rng=None, delay_samples: int = 1,
-                          plant_response: str = "sampled", dt: float | None = None) -> PredictedResponse:
+                          plant_response: str = "sampled", dt: float | None = None,
+                          samples=None) -> PredictedResponse:
     """Predicted closed-loop response of the sampled loop at a frozen alpha, nominal and uncertain.
 
     Parameters
@@ -187,6 +216,9 @@ def predicted_closed_loop(plant, controller, alpha: float, f_hz, *, epsilon: flo
         How a continuous plant enters the sampled loop (module docstring).
     dt : float, optional
         Sample time; default the controller's.
+    samples : sequence of control.StateSpace, optional
+        The band's plant instances, drawn beforehand (:func:`band_samples`); then ``n_samples``
+        and ``rng`` are not used.
 
     Returns
     -------
@@ -218,16 +250,11 @@ def predicted_closed_loop(plant, controller, alpha: float, f_hz, *, epsilon: flo
     if f.size == 0 or not np.all(np.isfinite(f)) or np.any(f < 0) or np.any(f > 0.5 / T):
         raise ArgumentError(f"f_hz must be finite frequencies in [0, {0.5 / T}] Hz, got range "
                          f"[{np.min(f) if f.size else None}, {np.max(f) if f.size else None}]")
-    if isinstance(plant, UncertainSystem):
-        eps = float(epsilon)
-        if not (np.isfinite(eps) and 0.0 <= eps <= 1.0):
-            raise ArgumentError(f"epsilon must lie in [0, 1], got {epsilon!r}")
-        nominal = plant.nominal()
-        samples = plant.scaled(eps).sample(int(n_samples), rng) if n_samples and eps > 0 else []
-    elif isinstance(plant, control.StateSpace):
-        nominal, samples = plant, []
+    if samples is None:
+        samples = band_samples(plant, epsilon, n_samples, rng)
     else:
-        raise TypeError(f"plant must be an UncertainSystem or a control.StateSpace, got {type(plant).__name__}")
+        band_samples(plant, epsilon, 0)     # the checks of the plant and epsilon
+    nominal = plant.nominal() if isinstance(plant, UncertainSystem) else plant
     w = 2 * np.pi * f
     Kf = freqresp(K, w)[:, :, 0]
     zd = np.exp(-1j * w * T * int(delay_samples))

@@ -16,12 +16,13 @@ import numpy as np
 
 from flexreshape.errors import NotStableError
 from flexreshape.ident.excitation import ExcitationSchedule
+from flexreshape.parallel import shared_map
 from flexreshape.testbed import EsaTestbed
 
 from .band import frf_band_coverage, frf_error_decomposition, true_closed_loops
 from .experiments import PAPER_ALPHAS, closed_loop_experiments
 from .frf import closed_loop_frf, frf_agreement
-from .prediction import predicted_closed_loop
+from .prediction import band_samples, predicted_closed_loop
 from .release import release_fits, sine_release_experiment
 from .settling import settling_ratio
 from .spectra import (
@@ -83,7 +84,8 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
                    alphas: Sequence[float] = PAPER_ALPHAS, release_alphas: Sequence[float] = (-0.5, 1.0),
                    epsilon: float = 0.1, n_samples: int = 30, f_range_hz=(5.0, 200.0),
                    band_range_hz=(5.0, 80.0), confidence: float = 0.95, seed: int = 0,
-                   out_dir=None, figure_formats=None, release_kwargs: dict | None = None) -> ValidationRun:
+                   out_dir=None, figure_formats=None, release_kwargs: dict | None = None,
+                   executor=None, on_experiment=None) -> ValidationRun:
     """Run the closed-loop validation of paper §4.2 on the twin.
 
     Parameters
@@ -119,6 +121,16 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
         Formats of the figures (:func:`~flexreshape.figure_files.figure_formats`; None: PNG).
     release_kwargs : dict, optional
         Passed to ``sine_release_experiment`` (f_hz, amplitude_v, quiet_s, excite_s, decay_s).
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the independent pieces run (:func:`~flexreshape.parallel.shared_map`): the
+        closed-loop experiments (one task per alpha and schedule experiment) and the predictions
+        with their uncertain bands (one task per alpha, and G_sys's). The band's samples are drawn
+        here, in the order of a serial run, and each experiment has its own disturbance seed, so
+        the results are the same, bit for bit, with any executor
+        (``tests/validation/test_validation_executor.py``). None: here, one after the other.
+    on_experiment : callable(int), optional
+        Called here with the number of twin experiments just finished (the closed-loop runs one by
+        one, then the noise record, then the release runs), for progress reports.
 
     Returns
     -------
@@ -136,7 +148,13 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
     Paper §4.2, Figs. 16, 17 and 19.
     """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 16]))
-    all_exps = closed_loop_experiments(testbed, controller, schedule, alphas, seed=seed)
+
+    def count(n=1):
+        if on_experiment is not None:
+            on_experiment(n)
+
+    all_exps = closed_loop_experiments(testbed, controller, schedule, alphas, seed=seed,
+                                       executor=executor, on_result=count)
     # A loop that is unstable on the twin diverges (the coil limit caps u, the controller state
     # grows until it overflows): it is reported, not turned into FRFs. On hardware the runtime
     # controller's watchdog would have tripped.
@@ -149,15 +167,20 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
     lo, hi = f_range_hz
     some = next(iter(frfs.values()))
     f = some.f_hz[(some.f_hz >= lo) & (some.f_hz <= hi)]
-    preds = {a: predicted_closed_loop(G_exp, controller, a, f, epsilon=epsilon, n_samples=n_samples, rng=rng)
-             for a in exps}
-    p_sys = None
+    # the bands' samples drawn here from one generator, in the order of the alphas and then G_sys's;
+    # their frequency responses (most of the cost) are the tasks
+    jobs = [("G_exp", a, "sampled", band_samples(G_exp, epsilon, n_samples, rng)) for a in exps]
     if G_sys is not None and -1.0 in frfs:
-        p_sys = predicted_closed_loop(G_sys, controller, -1.0, f, epsilon=epsilon, n_samples=n_samples, rng=rng,
-                                      plant_response="zoh")
+        jobs.append(("G_sys", -1.0, "zoh", band_samples(G_sys, epsilon, n_samples, rng)))
+    done = shared_map(_prediction_task, range(len(jobs)),
+                      {"plants": {"G_exp": G_exp, "G_sys": G_sys}, "controller": controller, "f_hz": f,
+                       "epsilon": epsilon, "jobs": jobs}, executor)
+    preds = {job[1]: p for job, p in zip(jobs, done, strict=True) if job[0] == "G_exp"}
+    p_sys = done[-1] if jobs and jobs[-1][0] == "G_sys" else None
     # Output disturbance: an open-loop record with u = 0 (in closed loop the noise phase is S d).
     n_noise = max([ph.stop - ph.start for ph in schedule.phases if ph.kind == "noise"] + [2**15])
     y_noise = testbed.noise_record(n_noise, seed=[int(seed), 17]).y
+    count()
     spectra = {}
     for a in (-1.0, 0.0, 1.0):
         if a not in exps:
@@ -172,6 +195,7 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
         pr = predicted_closed_loop(G_exp, controller, a, fr, n_samples=0)
         spectra[a] = (m, predicted_control_spectrum(pr, rpsd, dpsd))
     release = sine_release_experiment(testbed, controller, release_alphas, seed=seed, **(release_kwargs or {}))
+    count(1 + len(release.closed_loop))
     bad_release = sorted(a for a, r in release.closed_loop.items() if not np.all(np.isfinite(r.y)))
     if bad_release:
         release = replace(release, closed_loop={a: r for a, r in release.closed_loop.items()
@@ -245,3 +269,10 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
                                              formats=fmt))
         figures = tuple(figs)
     return ValidationRun(exps, frfs, preds, p_sys, spectra, release, (ol_fit, cl_fits), summary, figures)
+
+
+def _prediction_task(inputs: dict, k: int):
+    """Prediction ``k`` of :func:`run_validation` (plant, alpha, plant response, band samples)."""
+    plant, alpha, mode, samples = inputs["jobs"][k]
+    return predicted_closed_loop(inputs["plants"][plant], inputs["controller"], alpha, inputs["f_hz"],
+                                 epsilon=inputs["epsilon"], plant_response=mode, samples=samples)
