@@ -433,6 +433,7 @@ def design_recipe(ctx: Context):
 
 def design_stage(ctx: Context) -> dict:
     from .design import design_controller, modal_initial, write_design_artifacts
+    from .parallel import local_pool
     from .synthesis import LPVStateSpace
 
     G_exp, G_yu, ref, weights = _design_inputs(ctx)
@@ -451,20 +452,25 @@ def design_stage(ctx: Context) -> dict:
     say = _relay(ctx)
 
     fallback = None
-    try:
-        des = design_controller(G_exp, ref, weights, seed=ctx.config["seed"], progress=say, **opts)
-    except (RuntimeError, ValueError) as exc:
-        # the alpha continuation can stall, and a modal start may not stabilise every plant
-        # (hinfstruct needs a stabilising start); a direct start from K = 0, which the stable plant
-        # makes stabilising, always runs
-        if not fallback_direct or (isinstance(exc, ValueError) and "does not stabilise" not in str(exc)):
-            raise
-        fallback = str(exc)
-        ctx.log(f"    {exc}\n    retrying with a direct start from K = 0 on the full alpha grid")
-        des = design_controller(G_exp, ref, weights, seed=ctx.config["seed"], progress=say,
-                                **{**opts, "continuation": (), "initial": None})
-    res = write_design_artifacts(ctx.write_dir, G_yu, ref, weights, des, G_exp=G_exp,
-                                 figure_formats=figure_formats_of(ctx))
+    # the independent tasks (per-alpha robust analyses, levels, the limit sweep, the starts of a
+    # multi-start tuning) go to the pool the analyze stage uses (or the --scheduler cluster); the
+    # tuning itself runs here, with its forked level-set worker. The design does not depend on it.
+    with local_pool() as pool:
+        try:
+            des = design_controller(G_exp, ref, weights, seed=ctx.config["seed"], progress=say,
+                                    executor=pool, **opts)
+        except (RuntimeError, ValueError) as exc:
+            # the alpha continuation can stall, and a modal start may not stabilise every plant
+            # (hinfstruct needs a stabilising start); a direct start from K = 0, which the stable
+            # plant makes stabilising, always runs
+            if not fallback_direct or (isinstance(exc, ValueError) and "does not stabilise" not in str(exc)):
+                raise
+            fallback = str(exc)
+            ctx.log(f"    {exc}\n    retrying with a direct start from K = 0 on the full alpha grid")
+            des = design_controller(G_exp, ref, weights, seed=ctx.config["seed"], progress=say,
+                                    executor=pool, **{**opts, "continuation": (), "initial": None})
+        res = write_design_artifacts(ctx.write_dir, G_yu, ref, weights, des, G_exp=G_exp,
+                                     figure_formats=figure_formats_of(ctx), executor=pool)
     res["summary"]["design_continuation_failure"] = fallback
     res["summary"]["nominally_unstable_alphas"] = _unstable_alphas(G_exp, ref, weights, des.controller,
                                                                    np.linspace(-1.0, 1.0, 41))
@@ -548,6 +554,7 @@ def validate_stage(ctx: Context) -> dict:
     import control
 
     from .ident import paper_schedule
+    from .parallel import local_pool
     from .runtime import TustinExactController
     from .structure import uncertain_gsys
     from .synthesis import LPVStateSpace
@@ -576,33 +583,20 @@ def validate_stage(ctx: Context) -> dict:
     G_sys = uncertain_gsys(values=_calibrated_gsys_values(ctx), basis_params=tb.nominal)
     ctx.log(f"    closed-loop experiments on the twin at alpha = {', '.join(f'{a:g}' for a in PAPER_ALPHAS)}, "
             "a noise record and the sine release; then the predicted FRFs and spectra")
-    res = run_validation(_counted(tb, ctx, len(PAPER_ALPHAS) + 4, "twin experiments"), Kd, sched, G_exp, G_sys=G_sys,
-                         n_samples=run_settings(ctx).validation_samples, seed=ctx.config["seed"],
-                         out_dir=ctx.write_dir / "figures", figure_formats=figure_formats_of(ctx))
+    # the closed-loop experiments and the predictions' bands run on the pool the analyze stage uses
+    # (or the --scheduler cluster); the numbers do not depend on it
+    total, done = len(PAPER_ALPHAS) + 4, [0]
+    ctx.progress(0, total, "twin experiments")
+
+    def counted(n):
+        done[0] += n
+        ctx.progress(done[0], max(total, done[0]), "twin experiments")
+
+    with local_pool() as pool:
+        res = run_validation(tb, Kd, sched, G_exp, G_sys=G_sys, n_samples=run_settings(ctx).validation_samples,
+                             seed=ctx.config["seed"], out_dir=ctx.write_dir / "figures",
+                             figure_formats=figure_formats_of(ctx), executor=pool, on_experiment=counted)
     return {"summary": dict(res.summary), "artifacts": [str(p) for p in res.figures]}
-
-
-def _counted(tb, ctx: Context, total: int, label: str):
-    """The twin ``tb`` whose experiments (``open_loop``, ``closed_loop``) report their count to
-    ``ctx.progress`` (a shallow copy: the shared twin of ``ctx.cache`` is not changed). ``total``:
-    the experiments expected; more stretch the count instead of passing 100 %."""
-    import copy
-
-    counted = copy.copy(tb)
-    done = [0]
-    ctx.progress(0, total, label)
-
-    def wrap(run):
-        def experiment(*args, **kwargs):
-            rec = run(*args, **kwargs)
-            done[0] += 1
-            ctx.progress(done[0], max(total, done[0]), label)
-            return rec
-        return experiment
-
-    counted.open_loop = wrap(tb.open_loop)
-    counted.closed_loop = wrap(tb.closed_loop)
-    return counted
 
 
 def default_stages() -> list[Stage]:
