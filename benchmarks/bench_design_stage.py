@@ -2,10 +2,11 @@
 
 ``design_controller`` with the pipeline's recipe (``recipes/esa_plate.toml``: modal start, 17
 plants, warm-started certified max, the channels robust phase, the hinfsyn levels) and then the
-21-alpha limit sweep, once with ``workers=1`` (every task in this process: the arithmetic of the
-serial code) and once with ``workers=2`` (the level-set tests split with a forked
-``LevelSetWorker``, the robust phase's per-alpha mu analyses, the levels and the sweep over forked
-processes). The two designs are compared bit for bit; the report gives the wall-clock and
+21-alpha limit sweep, once with ``workers=1`` and no executor (every task in this process: the
+arithmetic of the serial code) and once with ``workers=2`` (the level-set tests split with a forked
+``LevelSetWorker``) and a two-process spawn pool (``local_pool(2)``: the robust phase's per-alpha
+mu analyses, the levels and the sweep; the pool is started before the clock, as the design stage
+starts it once for the stage). The two designs are compared bit for bit; the report gives the wall-clock and
 main-process CPU time of each phase and the ratios.
 
 Timings depend on the machine load (the machine is shared): the load average is printed before
@@ -24,6 +25,7 @@ import numpy as np
 
 from flexreshape import stages
 from flexreshape.design import design_controller, limit_sweep, modal_initial
+from flexreshape.parallel import local_pool
 from flexreshape.pipeline import Context
 from flexreshape.synthesis import LPVStateSpace
 
@@ -41,7 +43,7 @@ def _inputs(run):
     return G_exp, ref, weights, opts
 
 
-def _run(G_exp, ref, weights, opts, workers):
+def _run(G_exp, ref, weights, opts, workers, executor):
     marks = []
 
     def mark(msg):
@@ -49,9 +51,11 @@ def _run(G_exp, ref, weights, opts, workers):
         marks.append((time.perf_counter(), time.process_time(), msg))
 
     t0, c0 = time.perf_counter(), time.process_time()
-    des = design_controller(G_exp, ref, weights, seed=0, progress=mark, workers=workers, **opts)
+    des = design_controller(G_exp, ref, weights, seed=0, progress=mark, workers=workers,
+                            executor=executor, **opts)
     t1, c1 = time.perf_counter(), time.process_time()
-    sw = limit_sweep(G_exp, ref, weights, np.linspace(-1.0, 1.0, 21), des.controller, workers=workers)
+    sw = limit_sweep(G_exp, ref, weights, np.linspace(-1.0, 1.0, 21), des.controller,
+                     executor=executor)
     t2, c2 = time.perf_counter(), time.process_time()
     tuned = next((m for m in marks if m[2].strip().startswith("gamma")), marks[-1])
     robust = marks[-1]
@@ -69,7 +73,10 @@ def main():
     print(f"run {run}: {opts['max_iter']} iterations; load average {os.getloadavg()}")
     out = {}
     for w in (1, 2):
-        out[w] = _run(G_exp, ref, weights, opts, w)
+        with local_pool(w) as ex:
+            if ex is not None:
+                list(ex.map(abs, range(2 * w)))    # processes started off the clock (imports: first task)
+            out[w] = _run(G_exp, ref, weights, opts, w, ex)
         print(f"{w} worker(s): gamma {out[w][0].gamma!r}; wall / cpu (s) "
               + ", ".join(f"{k} {a:.1f} / {b:.1f}" for k, (a, b) in out[w][2].items())
               + f"; load average {os.getloadavg()}", flush=True)

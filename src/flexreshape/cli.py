@@ -399,8 +399,10 @@ def _format(p):
 
 def _scheduler(p):
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the independent analyses (mu sweeps over alpha and uncertainty subsets, "
-                   "margin sensitivities, worst-case gains) on the dask.distributed cluster whose "
+                   help="run the independent tasks (mu sweeps over alpha and uncertainty subsets, "
+                   "margin sensitivities, worst-case gains; the design's per-alpha robust analyses, "
+                   "levels, limit sweep and multi-start tunings; the validation's closed-loop "
+                   "experiments and predicted bands) on the dask.distributed cluster whose "
                    "scheduler listens at ADDRESS (e.g. tcp://10.0.0.5:8786; needs "
                    "pip install 'flexreshape[dask]'). The results are the same, bit for bit, as on "
                    "this machine's process pool (FLEXRESHAPE_WORKERS processes, default one per core)")
