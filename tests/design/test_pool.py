@@ -132,3 +132,14 @@ def test_robust_phase_analyses_in_a_spawn_pool_are_the_serial_ones(tuned_problem
     M, rs = p._coarse_robust_stability(res.controller, 1.0)
     direct = margin_sensitivity(M, [rs.critical_frequency])
     assert got[1][2].percent == direct.percent and got[1][1] == rs.critical_frequency
+
+
+def test_a_multi_start_tuning_in_a_spawn_pool_is_the_serial_one(tuned_problem, spawn_pool):
+    # ReshapingProblem.tune hands its executor to hinfstruct: two starts, one task each
+    p, _ = tuned_problem
+    ref = p.tune(None, max_iter=10, starts=2, seed=0)
+    got = _with_executor(p, spawn_pool).tune(None, max_iter=10, starts=2, seed=0)
+    assert [r.kind for r in got.starts] == ["initial", "perturbed"]
+    assert np.array_equal(got.theta, ref.theta) and np.array_equal(got.gammas, ref.gammas)
+    assert [(r.gamma, r.iterations, r.poles) for r in got.starts] == \
+        [(r.gamma, r.iterations, r.poles) for r in ref.starts]
