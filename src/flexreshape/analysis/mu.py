@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexreshape.analysis.mu_lower import continued_lower_bound, lower_bound
+from flexreshape.analysis.mu_stack import StackUpperSolver
 from flexreshape.analysis.mu_structure import parse_blk
 from flexreshape.analysis.mu_upper import CERT_SLACK, UpperBoundSolver, certify
 from flexreshape.errors import ArgumentError, ConvergenceError, DimensionError
@@ -316,40 +317,65 @@ def _chunk_seeds(seed, n):
 
 
 @single_threaded_blas
+def _single_bounds(task):
+    """Bounds for one matrix (a stack of one): the full single-matrix effort of MuSolver.bounds."""
+    M, blk, seed, maxiter, beta_stop = task
+    solver = MuSolver(parse_blk(blk, M.shape[-2:]), seed=seed, maxiter=maxiter)
+    return tuple(np.array([v]) for v in solver.bounds(M[0], beta_stop))
+
+
+def _certified_point(M, st, S, beta, x):
+    """Certified upper bound at one matrix of a stack from its batched D-G parameters x.
+
+    Where the parameters give non-finite scalings, the Osborne start (a valid, looser bound) is
+    certified instead, as in :meth:`MuSolver.upper`.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        Dp, Gp = S.scalings(x)
+    if not (np.isfinite(beta) and np.all(np.isfinite(Dp)) and np.all(np.isfinite(Gp))):
+        Mp = st.pad(M)
+        x = S.osborne_start(Mp)
+        beta = float(np.sqrt(max(S.lam_max(Mp, x), 0.0)))
+        Dp, Gp = S.scalings(x)
+        if not (np.isfinite(beta) and np.all(np.isfinite(Dp)) and np.all(np.isfinite(Gp))):
+            raise ConvergenceError("the D-G scalings are not finite, even Osborne's")
+    return _certified_upper(M, st, beta, Dp, Gp)
+
+
+@single_threaded_blas
 def _bounds_chunk(task):
-    """Bounds for consecutive matrices (warm starts within the chunk); one task of mu_bounds."""
+    """Bounds for consecutive matrices; one task of mu_bounds.
+
+    Upper bounds: batched D-G optimisation over the chunk (:mod:`flexreshape.analysis.mu_stack`),
+    each certified as for one matrix. Lower bounds: a forward pass continuing the previous matrix's
+    perturbation (:meth:`MuSolver.lower_along_sweep`, its power iteration started from the D-G worst
+    direction of the batched scalings), then a backward pass (see below).
+    """
     M, blk, seed, maxiter, beta_stop = task
     st = parse_blk(blk, M.shape[-2:])
     solver = MuSolver(st, seed=seed, maxiter=maxiter)
-    out, Qs, swept, states = [], [], [], []
-    for Mk in M:
-        out.append(list(solver.bounds(Mk, beta_stop)))
-        Qs.append(solver.Q)
-        swept.append(solver.swept)
-        states.append((solver.x, solver.H))
-    # Backward pass: the warm starts run forward in frequency, so a better scaling or a better
-    # branch of local maxima found at one point reaches only the points after it; one pass from the
-    # end takes them back. The upper bound is re-optimised from the right neighbour's scaling only
-    # where that scaling is already better here (one eigenvalue decomposition to find out): the
-    # forward warm start stalled (measured on a 16-point smooth family: 8.7 % above the cold
-    # single-matrix bound). The lower bound: measured on 100 points at the benchmark stack's
-    # resonances, 88 lower bounds raised, by up to 39 %; median gap 15.3 % -> 14.4 %.
     S = solver.upper_solver
+    beta, X = StackUpperSolver(S).solve_stack(st.pad(M), maxiter, beta_stop)
+    no_delta = np.zeros((st.shape[1], st.shape[0]), dtype=complex)
+    out, Qs = [], []
+    for k, Mk in enumerate(M):
+        up = _certified_point(Mk, st, S, float(beta[k]), X[k])
+        if beta_stop > 0 and up[0] <= beta_stop:
+            solver.Q = None
+            out.append([*up, 0.0, no_delta])
+        else:
+            solver.x, solver.H = X[k], None
+            out.append([*up, *solver.lower_along_sweep(Mk)])
+        Qs.append(solver.Q)
+    # Backward pass: the continuation runs forward in frequency, so a better branch of local maxima
+    # found at one point reaches only the points after it; one pass from the end takes it back
+    # (measured with the sweep of the previous code on 100 points at the benchmark stack's
+    # resonances: 88 lower bounds raised, by up to 39 %).
     for k in range(len(out) - 2, -1, -1):
         o = out[k]
-        if not swept[k + 1] or o[0] <= beta_stop or o[5] >= o[0] / (1.0 + _GAP_GOAL):
+        if Qs[k + 1] is None or o[0] <= beta_stop or o[5] >= o[0] / (1.0 + _GAP_GOAL):
             continue
-        xr, Hr = states[k + 1]
-        Mp = st.pad(M[k])
-        if xr is not None and np.sqrt(max(S.lam_max(Mp, xr), 0.0)) < (1.0 - _BACK_GAIN) * o[0]:
-            solver.x, solver.H = xr, Hr
-            got = solver.upper(M[k], beta_stop=beta_stop, sweep=True)
-            if got[0] < o[0]:
-                o[0:5] = got
-                states[k] = (solver.x, solver.H)
-        if Qs[k + 1] is None:
-            continue
-        cand = continued_lower_bound(Mp, st, Qs[k + 1], _CONTINUE_ITERS)
+        cand = continued_lower_bound(st.pad(M[k]), st, Qs[k + 1], _CONTINUE_ITERS)
         if cand is None or not cand[0] > o[5]:
             continue
         lo, delta = _verified_lower(M[k], st, *cand)
@@ -445,7 +471,10 @@ def mu_bounds(M, blk, *, seed=0, maxiter=400, level=None, executor=None, chunk_s
         (stack[i : i + chunk_size], blk, s, maxiter, beta_stop)
         for i, s in zip(starts, seeds, strict=True)
     ]
-    parts = map_tasks(_bounds_chunk, tasks, executor)
+    if M.ndim == 2:
+        parts = [_single_bounds(tasks[0])]
+    else:
+        parts = map_tasks(_bounds_chunk, tasks, executor)
     up, Dc, Dr, G, cert, lo, delta = (np.concatenate([p[i] for p in parts]) for i in range(7))
     # mu >= lower always; an upper bound below a verified lower bound can only be rounding.
     up = np.maximum(up, lo)
