@@ -8,6 +8,7 @@ import numpy as np
 
 from flexreshape.analysis.mu_lower import continued_lower_bound, lower_bound
 from flexreshape.analysis.mu_stack import StackUpperSolver
+from flexreshape.analysis.mu_stack_lower import ScalarStructure, stack_power_iteration, stack_search
 from flexreshape.analysis.mu_structure import parse_blk
 from flexreshape.analysis.mu_upper import CERT_SLACK, UpperBoundSolver, certify
 from flexreshape.errors import ArgumentError, ConvergenceError, DimensionError
@@ -26,6 +27,12 @@ LEVEL_MARGIN = 1e-2
 # tried as well, so that a better branch of local maxima is picked up when one appears.
 _FRESH_EVERY = 10
 _CONTINUE_ITERS = 15
+# Stack path: power iterations per start, and the limit on neighbour passes of the lower bound.
+_STACK_POWER_ITERS = 60
+_NEIGHBOUR_PASSES = 50
+# A neighbour pass starts from a neighbour's perturbation only where its lower / upper is this much
+# better, and continues from the points it raised by this much.
+_PASS_GAIN = 1e-3
 _CHUNK_SIZE = 100
 # Above this gap after the sweep shortcuts, a point gets the full single-matrix effort as well
 # (measured on 100 points of the benchmark family, every 10th of the 1000-point stack: without it the
@@ -342,6 +349,68 @@ def _certified_point(M, st, S, beta, x):
     return _certified_upper(M, st, beta, Dp, Gp)
 
 
+def _stack_lower(M, st, S, X, up, beta_stop):
+    """Verified lower bounds for a stack of a scalar-block structure, batched (mu_stack_lower).
+
+    Power iteration from the top singular pair and from the D-G worst direction of the final
+    scalings X, each followed by the real-eigenvalue search; then neighbour passes: a point whose
+    neighbour holds a relatively better bound (lower / upper) searches again from the neighbour's
+    perturbation, until no bound improves (the continuation along frequency, in both directions).
+    Returns (lower, deltas), deltas None where the bound is 0.
+    """
+    nf = M.shape[0]
+    lo = np.zeros(nf)
+    deltas = [None] * nf
+    need = np.flatnonzero(up > beta_stop) if beta_stop > 0 else np.arange(nf)
+    if need.size == 0:
+        return lo, deltas
+    ss = ScalarStructure(st)
+    Mp = st.pad(M)
+    d_best = np.ones((nf, st.n), dtype=complex)
+    val = np.zeros(nf)
+
+    def search(rows, d0, iters):
+        got, d = stack_search(ss, Mp[rows], d0, iters)
+        nq = np.max(np.abs(d), axis=1)
+        got = np.where(nq > 0, got / np.where(nq > 0, nq, 1.0), 0.0)
+        d = d / np.where(nq > 0, nq, 1.0)[:, None]
+        better = np.flatnonzero(got > val[rows])
+        gained = []
+        for i in better:
+            k = rows[i]
+            lk, dk = _verified_lower(M[k], st, got[i], np.diag(d[i]))
+            if lk > lo[k]:
+                if lk > (1.0 + _PASS_GAIN) * lo[k]:
+                    gained.append(k)
+                lo[k], deltas[k], val[k], d_best[k] = lk, dk, got[i], d[i]
+        return np.array(gained, dtype=int)
+
+    Mn = Mp[need]
+    U, _, Vh = np.linalg.svd(Mn)
+    b, w, _ = StackUpperSolver(S).worst_directions(Mn, X[need])
+    for b0, w0 in ((Vh[:, 0].conj(), U[:, :, 0]), (b, w)):
+        search(need, stack_power_iteration(ss, Mn, b0, w0, _STACK_POWER_ITERS), _CONTINUE_ITERS)
+    needed = np.zeros(nf, dtype=bool)
+    needed[need] = True
+    changed = need
+    for _ in range(_NEIGHBOUR_PASSES):
+        if changed.size == 0:
+            break
+        ratio = np.where(up > 0, lo / np.where(up > 0, up, 1.0), 0.0)
+        rows, starts = [], []
+        for j in changed:
+            for k in (j - 1, j + 1):
+                if 0 <= k < nf and needed[k] and ratio[j] > (1.0 + _PASS_GAIN) * ratio[k] and (
+                    lo[k] < up[k] / (1.0 + _GAP_GOAL)
+                ):
+                    rows.append(k)
+                    starts.append(d_best[j])
+        if not rows:
+            break
+        changed = np.unique(search(np.array(rows), np.array(starts), _CONTINUE_ITERS))
+    return lo, deltas
+
+
 @single_threaded_blas
 def _bounds_chunk(task):
     """Bounds for consecutive matrices; one task of mu_bounds.
@@ -357,6 +426,13 @@ def _bounds_chunk(task):
     S = solver.upper_solver
     beta, X = StackUpperSolver(S).solve_stack(st.pad(M), maxiter, beta_stop)
     no_delta = np.zeros((st.shape[1], st.shape[0]), dtype=complex)
+    if all(b.kind != "full" for b in st.blocks):
+        out = [[*_certified_point(Mk, st, S, float(beta[k]), X[k])] for k, Mk in enumerate(M)]
+        up = np.array([o[0] for o in out])
+        lo, delta = _stack_lower(M, st, S, X, up, beta_stop)
+        for k, o in enumerate(out):
+            o.extend([lo[k], delta[k] if delta[k] is not None else no_delta])
+        return tuple(np.array([o[i] for o in out]) for i in range(7))
     out, Qs = [], []
     for k, Mk in enumerate(M):
         up = _certified_point(Mk, st, S, float(beta[k]), X[k])

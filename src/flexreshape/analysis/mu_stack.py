@@ -1,4 +1,4 @@
-"""D-G upper bound and power-iteration lower bound for a whole frequency stack at once.
+"""D-G upper bound for a whole frequency stack at once: batched objective, one BFGS per matrix.
 
 The single-matrix optimisation of :mod:`mu_upper` spends most of its time in the Python overhead
 around one 32 x 32 eigenvalue decomposition per objective evaluation. Here the same objective (the
@@ -9,22 +9,19 @@ weak-Wolfe line search, inverse Hessian and stopping test.
 
 Warm starts along frequency come from a coarse-to-fine order: every ``_COARSE``-th matrix is solved
 from its Osborne start with the full smoothing continuation; the matrices halfway between solved ones
-then start from the better of their solved neighbours' scalings (or their own Osborne start, if that
-is better) with one smoothing stage, and so on down to spacing one. A last pass hands each matrix its
-neighbours' final scalings where those are better and re-optimises there.
+then start from the best of their solved neighbours' scalings, the interpolation between them, and
+their own Osborne start, with one smoothing stage, and so on down to spacing one. Then matrices
+whose bound is a local bump or dip over frequency get a cold start too, and each matrix is handed its
+neighbours' final scalings where those are better and re-optimised from them.
 
-The lower bound: the power iteration of :mod:`mu_lower` (Packard-Doyle alignment for the complex
-scalars, sign alignment for the real ones), vectorised over the stack, from the top singular pair and
-from the D-G worst direction of the final scalings.
-
-References: as :mod:`mu_upper` and :mod:`mu_lower`.
+References: as :mod:`mu_upper`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["StackUpperSolver", "stack_power_iteration"]
+__all__ = ["StackUpperSolver"]
 
 # Coarse-to-fine order: spacing of the cold-started matrices (a power of two).
 _COARSE = 16
@@ -34,13 +31,20 @@ _TAUS = (3e-2, 1e-2, 3e-3, 1e-3)
 _STAGE_ITERS = (0.15, 0.25, 0.4, 0.75)
 _COLD_STALL = 1e-5
 _COLD_WINDOW = 10
-# Warm stages (from a neighbour's scaling): tau = 1e-3 until _WARM_WINDOW iterations gain less than
-# _WARM_STALL.
-_WARM_STAGES = ((1e-3, 1.0, 1e-5, 8),)
+_COLD_STAGES = tuple(
+    (tau, frac, _COLD_STALL, _COLD_WINDOW) for tau, frac in zip(_TAUS, _STAGE_ITERS, strict=True)
+)
+# Warm stage (from a neighbour's scaling): tau = 1e-3, stopped once 5 iterations gain less than 1e-4
+# (relative). Measured on 170 points of the benchmark stack's resonances: 171 evaluations per point
+# against 270 at 1e-5 over 8 iterations, median bound +0.02 %; the interpolated start below: 129.
+_WARM_STAGES = ((1e-3, 1.0, 1e-4, 5),)
 # Neighbour exchange after the coarse-to-fine pass: a neighbour's scaling replaces a matrix's own
 # where it is this much better, then one warm stage runs from it.
 _EXCHANGE_GAIN = 1e-4
-_EXCHANGE_PASSES = 3
+_EXCHANGE_PASSES = 10
+# Local bumps of the bound over frequency get a cold start (see StackUpperSolver._settle).
+_BUMP = 5e-4
+_BUMP_ROUNDS = 3
 _NEGLIGIBLE = 1e-9
 # Weights below this in the smoothed top eigenspace are left out of the gradient.
 _WEIGHT_CUT = 1e-12
@@ -57,6 +61,9 @@ class StackUpperSolver:
         # Indicator channel -> diagonal group: the gradient of the log-diagonal is a sum per group.
         self._groups = np.zeros((n, solver.n_groups))
         self._groups[self._ar, solver.diag_group] = 1.0
+        # E = diag(d) + N with N strictly upper triangular; N^2 = 0 (repeated scalars of at most two
+        # channels: no entry (i, j) of N continues in an entry (j, k)) gives E^-1 in closed form.
+        self._nilpotent2 = not np.intersect1d(solver.off_i, solver.off_j).size
 
     # -- the objective, batched -----------------------------------------------------------------
     def unpack(self, X):
@@ -82,7 +89,14 @@ class StackUpperSolver:
             ok &= np.all(np.isfinite(Gh), axis=(1, 2))
             E[~ok] = np.eye(self.n)
             Gh[~ok] = 0.0
-            Ei = np.linalg.inv(E)
+            if self._nilpotent2:
+                S = self.S
+                d = E[:, self._ar, self._ar].real
+                Ei = np.zeros_like(E)
+                Ei[:, self._ar, self._ar] = 1.0 / d
+                Ei[:, S.off_i, S.off_j] = -E[:, S.off_i, S.off_j] / (d[:, S.off_i] * d[:, S.off_j])
+            else:
+                Ei = np.linalg.inv(E)
             Mh = E @ M @ Ei
             T = Gh @ Mh
             Q = _herm(Mh) @ Mh + 1j * (T - _herm(T))
@@ -208,13 +222,11 @@ class StackUpperSolver:
         H = np.full((nf, S.n_params, S.n_params), np.nan)
         spacing = _COARSE
         coarse = np.unique(np.r_[np.arange(0, nf, spacing), nf - 1])
-        cold = [(tau, frac, _COLD_STALL, _COLD_WINDOW) for tau, frac in zip(_TAUS, _STAGE_ITERS)]
         lam[coarse], X[coarse], H[coarse] = self.minimise(
-            M[coarse], X[coarse], None, cold, maxiter, stop[coarse]
+            M[coarse], X[coarse], None, _COLD_STAGES, maxiter, stop[coarse]
         )
         done = np.zeros(nf, dtype=bool)
         done[coarse] = True
-        warm = _WARM_STAGES
         while spacing > 1:
             spacing //= 2
             new = np.flatnonzero(~done & (np.arange(nf) % spacing == 0))
@@ -229,13 +241,51 @@ class StackUpperSolver:
                 cand = self.lam_max(M[new], X[nb])
                 better = cand < lam0
                 X0[better], H0[better], lam0[better] = X[nb[better]], H[nb[better]], cand[better]
-            lam[new], X[new], H[new] = self.minimise(M[new], X0, H0, warm, maxiter, stop[new])
+            # The neighbours' parameters interpolated (linearly in the frequency index).
+            wgt = np.where(right > left, (new - left) / np.maximum(right - left, 1), 0.5)
+            Xi = X[left] + wgt[:, None] * (X[right] - X[left])
+            cand = self.lam_max(M[new], Xi)
+            better = cand < lam0
+            X0[better], lam0[better] = Xi[better], cand[better]
+            lam[new], X[new], H[new] = self.minimise(M[new], X0, H0, _WARM_STAGES, maxiter, stop[new])
             done[new] = True
-        for _ in range(_EXCHANGE_PASSES):
-            got = self._exchange(M, X, H, lam, stop, maxiter, warm)
-            if got == 0:
-                break
+        self._settle(M, X, H, lam, stop, maxiter)
         return np.sqrt(np.maximum(lam, 0.0)), X
+
+    def _settle(self, M, X, H, lam, stop, maxiter):
+        """Cold starts at local bumps of the bound over frequency, then neighbour exchanges.
+
+        A warm start can stall above the optimum where the scalings change fast; along frequency
+        that shows as a bound above the geometric mean of its neighbours' by more than _BUMP (true
+        peaks of mu do too, and get the cold start as well). Measured on the benchmark stack: 62
+        such points, holding 15 of the 16 that ended more than 0.2 % above the sequential sweep's
+        bound. A cold start that improves a point then reaches its neighbours by the exchanges.
+        """
+        nf = M.shape[0]
+        cold = np.zeros(nf, dtype=bool)
+        for _ in range(_BUMP_ROUNDS):
+            beta = np.sqrt(np.maximum(lam, 0.0))
+            bump = np.zeros(nf, dtype=bool)
+            if nf >= 3:
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    mid = np.sqrt(beta[:-2] * beta[2:])
+                    bump[1:-1] = np.abs(np.log(beta[1:-1] / mid)) > np.log1p(_BUMP)
+            rows = np.flatnonzero(bump & ~cold & (lam > stop))
+            if rows.size:
+                cold[rows] = True
+                Xc, _ = self.S.osborne_stack(M[rows])
+                lc, Xc, Hc = self.minimise(M[rows], Xc, None, _COLD_STAGES, maxiter, stop[rows])
+                better = lc < lam[rows]
+                sel = rows[better]
+                lam[sel], X[sel], H[sel] = lc[better], Xc[better], Hc[better]
+            moved = 0
+            for _ in range(_EXCHANGE_PASSES):
+                got = self._exchange(M, X, H, lam, stop, maxiter, _WARM_STAGES)
+                moved += got
+                if got == 0:
+                    break
+            if rows.size == 0 and moved == 0:
+                break
 
     def _exchange(self, M, X, H, lam, stop, maxiter, stages):
         """Hand each matrix its neighbours' scalings where better; re-optimise there (in place)."""
@@ -341,36 +391,32 @@ def _bfgs(fg, X, H, maxiter, f_stop, stall, window):
         unfinished = np.flatnonzero(searching)
         use = unfinished[arm[unfinished]]
         a[use], f1[use], g1[use] = arm_a[use], arm_f[use], arm_g[use]
-        failed = unfinished[~arm[unfinished]]
         ok = np.ones(na, dtype=bool)
-        ok[failed] = False
-        active[act[failed]] = False
+        ok[unfinished[~arm[unfinished]]] = False
+        active[act[~ok]] = False
+        # The update runs on all rows of the active set at once, with zero steps where a row's
+        # search failed (copying (m, p, p) stacks by fancy indexing costs as much as an evaluation).
+        Sv = np.where(ok[:, None], a[:, None] * P, 0.0)
+        Y = np.where(ok[:, None], g1 - ga, 0.0)
+        sy = np.einsum("mi,mi->m", Sv, Y)
         sel = np.flatnonzero(ok)
         rows = act[sel]
-        Sv = a[sel, None] * P[sel]
-        Y = g1[sel] - g[rows]
-        sy = np.einsum("mi,mi->m", Sv, Y)
-        X[rows] += Sv
+        X[rows] += Sv[sel]
         f[rows], g[rows] = f1[sel], g1[sel]
-        Hs = Ha[sel]
-        upd = sy > 0
-        fr = upd & fresh[rows]
-        if fr.any():
+        upd = ok & (sy > 0)
+        fr = np.flatnonzero(upd & fresh[act])
+        if fr.size:
             yy = np.einsum("mi,mi->m", Y[fr], Y[fr])
-            Hs[fr] = eye * (sy[fr] / yy)[:, None, None]
-            fresh[rows[fr]] = False
-        if upd.any():
-            rho = 1.0 / sy[upd]
-            Hu = Hs[upd]
-            Hy = np.einsum("mij,mj->mi", Hu, Y[upd])
-            su = Sv[upd]
-            u = -rho[:, None] * Hy + (0.5 * (rho**2 * np.einsum("mi,mi->m", Y[upd], Hy) + rho))[
-                :, None
-            ] * su
-            Hu += u[:, :, None] * su[:, None, :] + su[:, :, None] * u[:, None, :]
-            Hs[upd] = Hu
-        H[rows] = Hs
-        H[act[~ok]] = Ha[~ok]
+            Ha[fr] = eye * (sy[fr] / yy)[:, None, None]
+            fresh[act[fr]] = False
+        rho = np.where(upd, 1.0 / np.where(upd, sy, 1.0), 0.0)
+        Hy = np.einsum("mij,mj->mi", Ha, Y)
+        su = np.where(upd[:, None], Sv, 0.0)
+        u = -rho[:, None] * Hy + (0.5 * (rho**2 * np.einsum("mi,mi->m", Y, Hy) + rho))[:, None] * su
+        Ha += u[:, :, None] * su[:, None, :]
+        Ha += su[:, :, None] * u[:, None, :]
+        H[act] = Ha
+        Sv = Sv[sel]
         hist[it + 1, rows] = f[rows]
         small = np.linalg.norm(Sv, axis=1) <= 1e-12 * np.maximum(1.0, np.linalg.norm(X[rows], axis=1))
         reached = f[rows] <= f_stop[rows]
@@ -379,50 +425,3 @@ def _bfgs(fg, X, H, maxiter, f_stop, stall, window):
             stalled = hist[it + 1 - window, rows] - f[rows] < stall * np.abs(f[rows])
         active[rows[small | reached | stalled]] = False
     return X, H
-
-
-def stack_power_iteration(M, st, b, w, iters):
-    """Power iteration of mu_lower._power_iteration for a stack of scalar-block structures.
-
-    M (m, n, n) padded, b, w (m, n) starts. Returns the diagonal of Q per matrix (m, n).
-    """
-    block_of = np.concatenate([np.full(bk.size, k) for k, bk in enumerate(st.blocks)])
-    is_real = np.array([bk.kind == "real" for bk in st.blocks])
-    nb = len(st.blocks)
-    S = np.zeros((st.n, nb))
-    S[np.arange(st.n), block_of] = 1.0
-    MH = _herm(M)
-    q = np.ones((M.shape[0], st.n), dtype=complex)
-    live = np.ones(M.shape[0], dtype=bool)
-    for _ in range(iters):
-        idx = np.flatnonzero(live)
-        if idx.size == 0:
-            break
-        a = np.einsum("mij,mj->mi", M[idx], b[idx])
-        prod = w[idx].conj() * a
-        c = prod @ S
-        mag = np.abs(c)
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            qb = np.where(mag > 0, np.conj(c) / np.where(mag > 0, mag, 1.0), 1.0)
-        qb = np.where(np.isfinite(qb), qb, 1.0)
-        qb = np.where(is_real[None, :], np.where(c.real >= 0, 1.0, -1.0), qb)
-        qd = qb[:, block_of]
-        q[idx] = qd
-        b_new = qd * a
-        z = qd.conj() * w[idx]
-        w_new = np.einsum("mij,mj->mi", MH[idx], z)
-        nbn = np.linalg.norm(b_new, axis=1)
-        nwn = np.linalg.norm(w_new, axis=1)
-        stop = (nbn == 0) | (nwn == 0) | ~np.isfinite(nbn) | ~np.isfinite(nwn)
-        ok = ~stop
-        b_new[ok] /= nbn[ok, None]
-        w_new[ok] /= nwn[ok, None]
-        cc = np.einsum("mi,mi->m", w_new.conj(), b_new)
-        ph = np.where(np.abs(cc) > 0, cc / np.where(np.abs(cc) > 0, np.abs(cc), 1.0), 1.0)
-        w_new = w_new * ph[:, None]
-        conv = (np.linalg.norm(b_new - b[idx], axis=1) < 1e-13) & (
-            np.linalg.norm(w_new - w[idx], axis=1) < 1e-13
-        )
-        b[idx[ok]], w[idx[ok]] = b_new[ok], w_new[ok]
-        live[idx[stop | conv]] = False
-    return q
