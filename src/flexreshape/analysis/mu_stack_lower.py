@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexreshape.errors import DimensionError
+
 __all__ = ["ScalarStructure", "stack_power_iteration", "stack_search"]
 
 _RQI_STEPS = 4
@@ -36,7 +38,7 @@ class ScalarStructure:
 
     def __init__(self, st):
         if any(b.kind == "full" for b in st.blocks):
-            raise ValueError("ScalarStructure: the structure has full blocks")
+            raise DimensionError("ScalarStructure: st has full blocks (Q is not diagonal)")
         self.st = st
         self.n = st.n
         real = [b for b in st.blocks if b.kind == "real"]
