@@ -29,6 +29,8 @@ _COARSE = 16
 # once _COLD_WINDOW iterations gain less than _COLD_STALL (relative).
 _TAUS = (3e-2, 1e-2, 3e-3, 1e-3)
 _STAGE_ITERS = (0.15, 0.25, 0.4, 0.75)
+# (1e-4 over 5 iterations costs 32 % less on the benchmark stack's resonances, but ended 0.66 % above
+# the single-matrix bound on the 5 x 5 resonance of tests/analysis/test_mu_stack_batched.py.)
 _COLD_STALL = 1e-5
 _COLD_WINDOW = 10
 _COLD_STAGES = tuple(

@@ -95,14 +95,15 @@ def _full_pick(A, target):
     x = X[r, :, k]
     y = np.zeros_like(x)
     ok = np.ones(A.shape[0], dtype=bool)
-    for i in range(A.shape[0]):
-        # Left eigenvector: the k-th row of X^-1 (y^H A = lambda y^H).
-        try:
-            row = np.linalg.solve(X[i].T, np.eye(A.shape[1])[k[i]])
-        except np.linalg.LinAlgError:
-            ok[i] = False
-            continue
-        y[i] = row.conj()
+    # Left eigenvector: the k-th row of X^-1 (y^H A = lambda y^H); a defective X row by row.
+    try:
+        y = np.linalg.inv(X)[r, k, :].conj()
+    except np.linalg.LinAlgError:
+        for i in range(A.shape[0]):
+            try:
+                y[i] = np.linalg.solve(X[i].T, np.eye(A.shape[1])[k[i]]).conj()
+            except np.linalg.LinAlgError:
+                ok[i] = False
     ny = np.linalg.norm(y, axis=1)
     ok &= np.isfinite(ny) & (ny > 0)
     y[ok] /= ny[ok, None]
@@ -130,8 +131,10 @@ def _track(A, target, x, y):
                 break
             B = A[r] - lam[r, None, None] * eye
             try:
-                xs = np.linalg.solve(B, x[r][:, :, None])[:, :, 0]
-                ys = np.linalg.solve(_herm(B), y[r][:, :, None])[:, :, 0]
+                # One inverse serves both solves, (A - lam I) x and (A - lam I)^H y.
+                Bi = np.linalg.inv(B)
+                xs = np.einsum("mij,mj->mi", Bi, x[r])
+                ys = np.einsum("mji,mj->mi", Bi.conj(), y[r])
             except np.linalg.LinAlgError:
                 # An exactly singular shift: lam is an eigenvalue; the full decomposition decides.
                 fail[r] = True
@@ -181,7 +184,9 @@ def _correct(ss, M, v, lam, x, y, fresh):
         lt, xt, yt, okt = _track(A, tgt, x[todo], y[todo])
         first[todo] = False
         lam[todo], x[todo], y[todo] = lt, xt, yt
-        real = okt & (np.abs(lt.imag) <= 1e-12 * np.abs(lt))
+        # The acceptance level of mu_lower._correct's last step (its loop aims at 1e-12 first):
+        # the perturbation is verified on sigma_min(I - M Delta) <= 1e-8 (1 + ...) afterwards.
+        real = okt & (np.abs(lt.imag) <= 1e-10 * np.abs(lt))
         ok[todo[real]] = True
         lost = ~okt
         keep = ~real & ~lost
