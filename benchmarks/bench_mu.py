@@ -12,12 +12,12 @@
    20 x 19 structure), and a 60-state system with the paper's 32 x 32 structure and zeta = 0.5 %.
    Reported against one full-accuracy ``mu_bounds`` call on the same structure (same run).
 
-3. ``mu_bounds`` on a stack (issue 21): the family of 1 on N_STACK = 1000 log-spaced frequencies
-   (1 .. 2000 rad/s), with the BLAS threading the environment gives (``OPENBLAS_NUM_THREADS`` unset),
-   time and median gap upper / lower - 1; and on 100 of those frequencies (every 10th) against the
-   code before issue 21 (``git archive`` of FLEXRESHAPE_BENCH_OLD_REF, default c2fccb9, on sys.path of
-   a subprocess, run with ``OPENBLAS_NUM_THREADS=1``, its best case: unset it is 30-40x slower, see
-   ``bench_threads``): the time ratio and the new / old upper and lower bounds per point.
+3. ``mu_bounds`` on a stack: the family of 1 on N_STACK = 1000 log-spaced frequencies
+   (1 .. 2000 rad/s), time and median gap upper / lower - 1, with the BLAS threading the environment
+   gives (``OPENBLAS_NUM_THREADS`` unset) and with ``OPENBLAS_NUM_THREADS=1``; against the previous
+   code (the sequential sweep; ``git archive`` of FLEXRESHAPE_BENCH_OLD_REF, default 42b111c, on
+   sys.path of a subprocess) on the same stack in the same run: the time ratio and the new / old
+   upper and lower bounds per point, and both at the point of the LMI reference below.
 
 Timings depend on the machine load (shared 2-core machine): the load average is printed.
 Usage: ``python -m benchmarks mu`` (FLEXRESHAPE_BENCH_LMI_POINTS = number of LMI frequencies, 1 default;
@@ -42,7 +42,10 @@ from flexreshape.uncertain import UncertainSystem
 BLK = [[-2, 0]] * 14 + [[1, 0]] * 4
 N_FREQ = 1000
 N_STACK = 1000
-OLD_REF = os.environ.get("FLEXRESHAPE_BENCH_OLD_REF", "c2fccb9")
+OLD_REF = os.environ.get("FLEXRESHAPE_BENCH_OLD_REF", "42b111c")
+# Point 410 of the stack (22.6 rad/s): D-G LMI optimum 7.27619 (cvxpy/Clarabel, bisection to 1e-5,
+# tests/analysis/lmi_reference.py; about 9 minutes per point here, so not rerun by default).
+LMI_POINT, LMI_VALUE = 410, 7.27619
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -197,7 +200,7 @@ def _median_gap(up, lo):
 
 
 def stack_bounds():
-    """mu_bounds on the 1000-point stack (issue 21) and on 100 of its points against the old code."""
+    """mu_bounds on the 1000-point stack, this code (both threading settings) against the old code."""
     usys = paper_like_system()
     omega = np.logspace(0, np.log10(2000.0), N_STACK)
     S = np.asarray(usys.lft_response(omega))[:, :32, :32]
@@ -209,31 +212,47 @@ def stack_bounds():
             ["git", "-C", str(ROOT), "archive", OLD_REF, "src"], capture_output=True, check=True
         ).stdout
         subprocess.run(["tar", "-x", "-C", str(old_src)], input=archive, check=True)
-        sub = S[::10]
-        t_old, up_old, lo_old = _stack_run(sub, old_src / "src", True, tmp, "old")
-        t_new, up_new, lo_new = _stack_run(sub, new_src, False, tmp, "new100")
-        t_1000, up, lo = _stack_run(S, new_src, False, tmp, "new1000")
+        t_old, up_old, lo_old = _stack_run(S, old_src / "src", False, tmp, "old")
+        t_new, up, lo = _stack_run(S, new_src, False, tmp, "new")
+        t_one, up1, lo1 = _stack_run(S, new_src, True, tmp, "new1")
     g_old, _ = _median_gap(up_old, lo_old)
-    g_new, _ = _median_gap(up_new, lo_new)
+    g, n_lo = _median_gap(up, lo)
+    g1, _ = _median_gap(up1, lo1)
+    print(f"stack of {N_STACK} frequencies, 32x32 paper structure (threading unset unless stated):")
+    print(f"  code at {OLD_REF}: {t_old:.1f} s, median gap {100 * g_old:.2f} %")
     print(
-        f"stack of {sub.shape[0]} frequencies (every 10th of {N_STACK}), 32x32 paper structure: "
-        f"code at {OLD_REF} (OPENBLAS_NUM_THREADS=1) {t_old:.1f} s, median gap {100 * g_old:.2f} %; "
-        f"this code (threading unset) {t_new:.1f} s, median gap {100 * g_new:.2f} %; "
-        f"old / new time = {t_old / t_new:.1f}x"
+        f"  this code: {t_new:.1f} s (target <= 10 s), median gap {100 * g:.2f} % (target <= 2 %; "
+        f"{n_lo} points with a lower bound); old / new time = {t_old / t_new:.2f}x"
     )
-    ru, rl = up_new / up_old, lo_new / np.where(lo_old > 0, lo_old, np.nan)
+    print(
+        f"  this code, OPENBLAS_NUM_THREADS=1: {t_one:.1f} s, median gap {100 * g1:.2f} %; "
+        f"unset / =1 = {t_new / t_one:.2f}"
+    )
+    ru, rl = up / up_old, lo / np.where(lo_old > 0, lo_old, np.nan)
     q = [0.0, 0.5, 1.0]
     print(
         f"  new / old upper bound per point: min, median, max = "
         f"{', '.join(f'{v:.4f}' for v in np.quantile(ru, q))}; lower: "
         f"{', '.join(f'{v:.4f}' for v in np.nanquantile(rl, q))}"
     )
-    g, n_lo = _median_gap(up, lo)
     k = int(np.argmax(up))
     print(
-        f"stack of {N_STACK} frequencies (threading unset): {t_1000:.1f} s (target <= 10 s), "
-        f"median gap {100 * g:.2f} % (target <= 2 %; {n_lo} points with a lower bound), "
-        f"peak {up[k]:.4f} at {omega[k]:.2f} rad/s with lower {lo[k]:.4f}"
+        f"  peak {up[k]:.4f} at {omega[k]:.2f} rad/s with lower {lo[k]:.4f} (old code: "
+        f"{up_old[k]:.4f}, {lo_old[k]:.4f})"
+    )
+    p = LMI_POINT
+    print(
+        f"  point {p} ({omega[p]:.2f} rad/s), LMI {LMI_VALUE}: this code upper / LMI - 1 = "
+        f"{100 * (up[p] / LMI_VALUE - 1):+.3f} %, lower {lo[p]:.4f} (LMI / lower - 1 = "
+        f"{100 * (LMI_VALUE / lo[p] - 1):.2f} %); old code upper / LMI - 1 = "
+        f"{100 * (up_old[p] / LMI_VALUE - 1):+.3f} %"
+    )
+    # Points whose gap at the LMI-level upper bound is above 2 %: the old code's upper bounds are
+    # within 0.03 % of the LMI optimum where it was measured, so its gaps stand in for the LMI's.
+    lmi_gap = up_old / np.maximum(lo, lo_old) - 1.0
+    print(
+        f"  gap upper / best lower of both codes - 1, old upper: median {100 * np.median(lmi_gap):.2f} %, "
+        f"{100 * np.mean(lmi_gap > 0.02):.0f} % of the points above 2 %"
     )
 
 

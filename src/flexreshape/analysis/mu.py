@@ -39,10 +39,9 @@ _CHUNK_SIZE = 100
 # shortcuts ended 17 % above the full effort's upper bound and 36 % below its lower bound at two of
 # the resonances).
 _FULL_GAP = 0.1
-# The backward pass of a sweep's lower bound visits the points whose gap is above this.
+# The backward pass and the neighbour passes of a stack's lower bound visit the points whose gap is
+# above this.
 _GAP_GOAL = 2e-3
-# ... and re-optimises a point's upper bound where the right neighbour's scaling is this much better.
-_BACK_GAIN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -400,8 +399,11 @@ def _stack_lower(M, st, S, X, up, beta_stop):
         rows, starts = [], []
         for j in changed:
             for k in (j - 1, j + 1):
-                if 0 <= k < nf and needed[k] and ratio[j] > (1.0 + _PASS_GAIN) * ratio[k] and (
-                    lo[k] < up[k] / (1.0 + _GAP_GOAL)
+                if (
+                    0 <= k < nf
+                    and needed[k]
+                    and ratio[j] > (1.0 + _PASS_GAIN) * ratio[k]
+                    and (lo[k] < up[k] / (1.0 + _GAP_GOAL))
                 ):
                     rows.append(k)
                     starts.append(d_best[j])
@@ -416,7 +418,8 @@ def _bounds_chunk(task):
     """Bounds for consecutive matrices; one task of mu_bounds.
 
     Upper bounds: batched D-G optimisation over the chunk (:mod:`flexreshape.analysis.mu_stack`),
-    each certified as for one matrix. Lower bounds: a forward pass continuing the previous matrix's
+    each certified as for one matrix. Lower bounds: batched for structures of scalar blocks
+    (:func:`_stack_lower`); with full blocks, a forward pass continuing the previous matrix's
     perturbation (:meth:`MuSolver.lower_along_sweep`, its power iteration started from the D-G worst
     direction of the batched scalings), then a backward pass (see below).
     """
@@ -473,7 +476,8 @@ def mu_bounds(M, blk, *, seed=0, maxiter=400, level=None, executor=None, chunk_s
         Block structure in the MATLAB ``mussv`` convention: ``[-k, 0]`` real scalar repeated k times,
         ``[k, 0]`` complex scalar repeated k times, ``[r, c]`` full complex r x c block.
     seed : int >= 0, numpy Generator or SeedSequence, or None, optional
-        Seed of the random restarts of the lower-bound power iteration.
+        Seed of the random restarts of the lower-bound power iteration (one matrix, and stacks of
+        structures with full blocks; the batched lower bound of a stack has no random starts).
     maxiter : int >= 0, optional
         Iterations of the upper-bound optimisation (per matrix); 0 gives the Osborne (D-only)
         bound of the starting point.
@@ -486,7 +490,7 @@ def mu_bounds(M, blk, *, seed=0, maxiter=400, level=None, executor=None, chunk_s
         Where the chunks of a stack run (:func:`flexreshape.parallel.map_tasks`); the results do not
         depend on it.
     chunk_size : int >= 1, optional
-        Consecutive matrices per task (warm starts run within a chunk; each chunk starts cold). The
+        Consecutive matrices per task, solved together (warm starts run within a chunk). The
         results depend on it (not on the executor).
 
     Returns
@@ -520,11 +524,17 @@ def mu_bounds(M, blk, *, seed=0, maxiter=400, level=None, executor=None, chunk_s
     structured perturbations (:mod:`flexreshape.analysis.mu_lower`). The optimisation is normalised by
     the starting bound and its scalings are gauge-fixed (mean log D = 0), see ``docs/analysis.md``.
 
-    A stack is a sweep: each matrix is warm-started from the previous one (its D-G scaling and
-    inverse Hessian, and its lower-bound perturbation). Where that scaling beats the Osborne start
-    (neighbouring frequencies of a smooth M(j w)), the upper bound runs one smoothing stage from it
-    and the lower bound continues the previous perturbation by local search (with a fresh power
-    iteration every 10 points); elsewhere the full single-matrix effort above. Every bound is
+    A stack is solved a chunk at a time, every chunk at once (:mod:`flexreshape.analysis.mu_stack`):
+    the same D-G objective evaluated for all its not-yet-converged matrices in one batched call,
+    with one BFGS state per matrix. Warm starts run coarse to fine along frequency (every 16th
+    matrix cold; the matrices between solved ones start from their neighbours' scalings or their
+    interpolation, with one smoothing stage), then matrices whose bound is a local bump or dip over
+    frequency get the cold start as well, and neighbours' better scalings are handed on. The lower
+    bound, for structures of scalar blocks (:mod:`flexreshape.analysis.mu_stack_lower`): power
+    iteration from the top singular pair and from the D-G worst direction and the real-eigenvalue
+    search, batched over the chunk, then neighbour passes that restart the search from a
+    neighbour's perturbation where that neighbour's bound is relatively better; with full blocks,
+    the sequential continuation of :class:`MuSolver` (forward and backward). Every bound is
     certified as for one matrix (``docs/performance.md`` has the measured cost and gaps).
 
     References

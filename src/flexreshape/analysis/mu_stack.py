@@ -171,7 +171,7 @@ class StackUpperSolver:
         matrix's optimisation. Each matrix is normalised by its starting bound as in
         UpperBoundSolver.solve. Returns (lam, X, H) with lam the exact lambda_max at the final X.
         """
-        S, s = self.S, self.S._sl
+        s = self.S._sl
         m, p = X.shape
         lam = self.lam_max(M, X)
         X = X.copy()
@@ -249,7 +249,9 @@ class StackUpperSolver:
             cand = self.lam_max(M[new], Xi)
             better = cand < lam0
             X0[better], lam0[better] = Xi[better], cand[better]
-            lam[new], X[new], H[new] = self.minimise(M[new], X0, H0, _WARM_STAGES, maxiter, stop[new])
+            lam[new], X[new], H[new] = self.minimise(
+                M[new], X0, H0, _WARM_STAGES, maxiter, stop[new]
+            )
             done[new] = True
         self._settle(M, X, H, lam, stop, maxiter)
         return np.sqrt(np.maximum(lam, 0.0)), X
@@ -314,7 +316,9 @@ class StackUpperSolver:
         E, Ei, Gh, Mh, Q, ok = self.scaled(M, X)
         u = np.linalg.eigh(Q)[1][:, :, -1]
         b = np.einsum("mij,mj->mi", Ei, u)
-        w = np.einsum("mji,mj->mi", E.conj(), np.einsum("mij,mj->mi", E, np.einsum("mij,mj->mi", M, b)))
+        w = np.einsum(
+            "mji,mj->mi", E.conj(), np.einsum("mij,mj->mi", E, np.einsum("mij,mj->mi", M, b))
+        )
         nb = np.linalg.norm(b, axis=1)
         nw = np.linalg.norm(w, axis=1)
         ok &= (nb > 0) & (nw > 0) & np.isfinite(nb) & np.isfinite(nw)
@@ -420,7 +424,9 @@ def _bfgs(fg, X, H, maxiter, f_stop, stall, window):
         H[act] = Ha
         Sv = Sv[sel]
         hist[it + 1, rows] = f[rows]
-        small = np.linalg.norm(Sv, axis=1) <= 1e-12 * np.maximum(1.0, np.linalg.norm(X[rows], axis=1))
+        small = np.linalg.norm(Sv, axis=1) <= 1e-12 * np.maximum(
+            1.0, np.linalg.norm(X[rows], axis=1)
+        )
         reached = f[rows] <= f_stop[rows]
         stalled = np.zeros(rows.size, dtype=bool)
         if it + 1 > window:
