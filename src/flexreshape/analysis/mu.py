@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexreshape.analysis.mu_lower import continued_lower_bound, lower_bound
+from flexreshape.analysis.mu_stack import StackUpperSolver
+from flexreshape.analysis.mu_stack_lower import ScalarStructure, stack_power_iteration, stack_search
 from flexreshape.analysis.mu_structure import parse_blk
 from flexreshape.analysis.mu_upper import CERT_SLACK, UpperBoundSolver, certify
 from flexreshape.errors import ArgumentError, ConvergenceError, DimensionError
@@ -25,16 +27,21 @@ LEVEL_MARGIN = 1e-2
 # tried as well, so that a better branch of local maxima is picked up when one appears.
 _FRESH_EVERY = 10
 _CONTINUE_ITERS = 15
+# Stack path: power iterations per start, and the limit on neighbour passes of the lower bound.
+_STACK_POWER_ITERS = 60
+_NEIGHBOUR_PASSES = 50
+# A neighbour pass starts from a neighbour's perturbation only where its lower / upper is this much
+# better, and continues from the points it raised by this much.
+_PASS_GAIN = 1e-3
 _CHUNK_SIZE = 100
 # Above this gap after the sweep shortcuts, a point gets the full single-matrix effort as well
 # (measured on 100 points of the benchmark family, every 10th of the 1000-point stack: without it the
 # shortcuts ended 17 % above the full effort's upper bound and 36 % below its lower bound at two of
 # the resonances).
 _FULL_GAP = 0.1
-# The backward pass of a sweep's lower bound visits the points whose gap is above this.
+# The backward pass and the neighbour passes of a stack's lower bound visit the points whose gap is
+# above this.
 _GAP_GOAL = 2e-3
-# ... and re-optimises a point's upper bound where the right neighbour's scaling is this much better.
-_BACK_GAIN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -316,40 +323,138 @@ def _chunk_seeds(seed, n):
 
 
 @single_threaded_blas
+def _single_bounds(task):
+    """Bounds for one matrix (a stack of one): the full single-matrix effort of MuSolver.bounds."""
+    M, blk, seed, maxiter, beta_stop = task
+    solver = MuSolver(parse_blk(blk, M.shape[-2:]), seed=seed, maxiter=maxiter)
+    return tuple(np.array([v]) for v in solver.bounds(M[0], beta_stop))
+
+
+def _certified_point(M, st, S, beta, x):
+    """Certified upper bound at one matrix of a stack from its batched D-G parameters x.
+
+    Where the parameters give non-finite scalings, the Osborne start (a valid, looser bound) is
+    certified instead, as in :meth:`MuSolver.upper`.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        Dp, Gp = S.scalings(x)
+    if not (np.isfinite(beta) and np.all(np.isfinite(Dp)) and np.all(np.isfinite(Gp))):
+        Mp = st.pad(M)
+        x = S.osborne_start(Mp)
+        beta = float(np.sqrt(max(S.lam_max(Mp, x), 0.0)))
+        Dp, Gp = S.scalings(x)
+        if not (np.isfinite(beta) and np.all(np.isfinite(Dp)) and np.all(np.isfinite(Gp))):
+            raise ConvergenceError("the D-G scalings are not finite, even Osborne's")
+    return _certified_upper(M, st, beta, Dp, Gp)
+
+
+def _stack_lower(M, st, S, X, up, beta_stop):
+    """Verified lower bounds for a stack of a scalar-block structure, batched (mu_stack_lower).
+
+    Power iteration from the top singular pair and from the D-G worst direction of the final
+    scalings X, each followed by the real-eigenvalue search; then neighbour passes: a point whose
+    neighbour holds a relatively better bound (lower / upper) searches again from the neighbour's
+    perturbation, until no bound improves (the continuation along frequency, in both directions).
+    Returns (lower, deltas), deltas None where the bound is 0.
+    """
+    nf = M.shape[0]
+    lo = np.zeros(nf)
+    deltas = [None] * nf
+    need = np.flatnonzero(up > beta_stop) if beta_stop > 0 else np.arange(nf)
+    if need.size == 0:
+        return lo, deltas
+    ss = ScalarStructure(st)
+    Mp = st.pad(M)
+    d_best = np.ones((nf, st.n), dtype=complex)
+    val = np.zeros(nf)
+
+    def search(rows, d0, iters):
+        got, d = stack_search(ss, Mp[rows], d0, iters)
+        nq = np.max(np.abs(d), axis=1)
+        got = np.where(nq > 0, got / np.where(nq > 0, nq, 1.0), 0.0)
+        d = d / np.where(nq > 0, nq, 1.0)[:, None]
+        better = np.flatnonzero(got > val[rows])
+        gained = []
+        for i in better:
+            k = rows[i]
+            lk, dk = _verified_lower(M[k], st, got[i], np.diag(d[i]))
+            if lk > lo[k]:
+                if lk > (1.0 + _PASS_GAIN) * lo[k]:
+                    gained.append(k)
+                lo[k], deltas[k], val[k], d_best[k] = lk, dk, got[i], d[i]
+        return np.array(gained, dtype=int)
+
+    Mn = Mp[need]
+    U, _, Vh = np.linalg.svd(Mn)
+    b, w, _ = StackUpperSolver(S).worst_directions(Mn, X[need])
+    for b0, w0 in ((Vh[:, 0].conj(), U[:, :, 0]), (b, w)):
+        search(need, stack_power_iteration(ss, Mn, b0, w0, _STACK_POWER_ITERS), _CONTINUE_ITERS)
+    needed = np.zeros(nf, dtype=bool)
+    needed[need] = True
+    changed = need
+    for _ in range(_NEIGHBOUR_PASSES):
+        if changed.size == 0:
+            break
+        ratio = np.where(up > 0, lo / np.where(up > 0, up, 1.0), 0.0)
+        rows, starts = [], []
+        for j in changed:
+            for k in (j - 1, j + 1):
+                if (
+                    0 <= k < nf
+                    and needed[k]
+                    and ratio[j] > (1.0 + _PASS_GAIN) * ratio[k]
+                    and (lo[k] < up[k] / (1.0 + _GAP_GOAL))
+                ):
+                    rows.append(k)
+                    starts.append(d_best[j])
+        if not rows:
+            break
+        changed = np.unique(search(np.array(rows), np.array(starts), _CONTINUE_ITERS))
+    return lo, deltas
+
+
+@single_threaded_blas
 def _bounds_chunk(task):
-    """Bounds for consecutive matrices (warm starts within the chunk); one task of mu_bounds."""
+    """Bounds for consecutive matrices; one task of mu_bounds.
+
+    Upper bounds: batched D-G optimisation over the chunk (:mod:`flexreshape.analysis.mu_stack`),
+    each certified as for one matrix. Lower bounds: batched for structures of scalar blocks
+    (:func:`_stack_lower`); with full blocks, a forward pass continuing the previous matrix's
+    perturbation (:meth:`MuSolver.lower_along_sweep`, its power iteration started from the D-G worst
+    direction of the batched scalings), then a backward pass (see below).
+    """
     M, blk, seed, maxiter, beta_stop = task
     st = parse_blk(blk, M.shape[-2:])
     solver = MuSolver(st, seed=seed, maxiter=maxiter)
-    out, Qs, swept, states = [], [], [], []
-    for Mk in M:
-        out.append(list(solver.bounds(Mk, beta_stop)))
-        Qs.append(solver.Q)
-        swept.append(solver.swept)
-        states.append((solver.x, solver.H))
-    # Backward pass: the warm starts run forward in frequency, so a better scaling or a better
-    # branch of local maxima found at one point reaches only the points after it; one pass from the
-    # end takes them back. The upper bound is re-optimised from the right neighbour's scaling only
-    # where that scaling is already better here (one eigenvalue decomposition to find out): the
-    # forward warm start stalled (measured on a 16-point smooth family: 8.7 % above the cold
-    # single-matrix bound). The lower bound: measured on 100 points at the benchmark stack's
-    # resonances, 88 lower bounds raised, by up to 39 %; median gap 15.3 % -> 14.4 %.
     S = solver.upper_solver
+    beta, X = StackUpperSolver(S).solve_stack(st.pad(M), maxiter, beta_stop)
+    no_delta = np.zeros((st.shape[1], st.shape[0]), dtype=complex)
+    if all(b.kind != "full" for b in st.blocks):
+        out = [[*_certified_point(Mk, st, S, float(beta[k]), X[k])] for k, Mk in enumerate(M)]
+        up = np.array([o[0] for o in out])
+        lo, delta = _stack_lower(M, st, S, X, up, beta_stop)
+        for k, o in enumerate(out):
+            o.extend([lo[k], delta[k] if delta[k] is not None else no_delta])
+        return tuple(np.array([o[i] for o in out]) for i in range(7))
+    out, Qs = [], []
+    for k, Mk in enumerate(M):
+        up = _certified_point(Mk, st, S, float(beta[k]), X[k])
+        if beta_stop > 0 and up[0] <= beta_stop:
+            solver.Q = None
+            out.append([*up, 0.0, no_delta])
+        else:
+            solver.x, solver.H = X[k], None
+            out.append([*up, *solver.lower_along_sweep(Mk)])
+        Qs.append(solver.Q)
+    # Backward pass: the continuation runs forward in frequency, so a better branch of local maxima
+    # found at one point reaches only the points after it; one pass from the end takes it back
+    # (measured with the sweep of the previous code on 100 points at the benchmark stack's
+    # resonances: 88 lower bounds raised, by up to 39 %).
     for k in range(len(out) - 2, -1, -1):
         o = out[k]
-        if not swept[k + 1] or o[0] <= beta_stop or o[5] >= o[0] / (1.0 + _GAP_GOAL):
+        if Qs[k + 1] is None or o[0] <= beta_stop or o[5] >= o[0] / (1.0 + _GAP_GOAL):
             continue
-        xr, Hr = states[k + 1]
-        Mp = st.pad(M[k])
-        if xr is not None and np.sqrt(max(S.lam_max(Mp, xr), 0.0)) < (1.0 - _BACK_GAIN) * o[0]:
-            solver.x, solver.H = xr, Hr
-            got = solver.upper(M[k], beta_stop=beta_stop, sweep=True)
-            if got[0] < o[0]:
-                o[0:5] = got
-                states[k] = (solver.x, solver.H)
-        if Qs[k + 1] is None:
-            continue
-        cand = continued_lower_bound(Mp, st, Qs[k + 1], _CONTINUE_ITERS)
+        cand = continued_lower_bound(st.pad(M[k]), st, Qs[k + 1], _CONTINUE_ITERS)
         if cand is None or not cand[0] > o[5]:
             continue
         lo, delta = _verified_lower(M[k], st, *cand)
@@ -371,7 +476,8 @@ def mu_bounds(M, blk, *, seed=0, maxiter=400, level=None, executor=None, chunk_s
         Block structure in the MATLAB ``mussv`` convention: ``[-k, 0]`` real scalar repeated k times,
         ``[k, 0]`` complex scalar repeated k times, ``[r, c]`` full complex r x c block.
     seed : int >= 0, numpy Generator or SeedSequence, or None, optional
-        Seed of the random restarts of the lower-bound power iteration.
+        Seed of the random restarts of the lower-bound power iteration (one matrix, and stacks of
+        structures with full blocks; the batched lower bound of a stack has no random starts).
     maxiter : int >= 0, optional
         Iterations of the upper-bound optimisation (per matrix); 0 gives the Osborne (D-only)
         bound of the starting point.
@@ -384,7 +490,7 @@ def mu_bounds(M, blk, *, seed=0, maxiter=400, level=None, executor=None, chunk_s
         Where the chunks of a stack run (:func:`flexreshape.parallel.map_tasks`); the results do not
         depend on it.
     chunk_size : int >= 1, optional
-        Consecutive matrices per task (warm starts run within a chunk; each chunk starts cold). The
+        Consecutive matrices per task, solved together (warm starts run within a chunk). The
         results depend on it (not on the executor).
 
     Returns
@@ -418,11 +524,17 @@ def mu_bounds(M, blk, *, seed=0, maxiter=400, level=None, executor=None, chunk_s
     structured perturbations (:mod:`flexreshape.analysis.mu_lower`). The optimisation is normalised by
     the starting bound and its scalings are gauge-fixed (mean log D = 0), see ``docs/analysis.md``.
 
-    A stack is a sweep: each matrix is warm-started from the previous one (its D-G scaling and
-    inverse Hessian, and its lower-bound perturbation). Where that scaling beats the Osborne start
-    (neighbouring frequencies of a smooth M(j w)), the upper bound runs one smoothing stage from it
-    and the lower bound continues the previous perturbation by local search (with a fresh power
-    iteration every 10 points); elsewhere the full single-matrix effort above. Every bound is
+    A stack is solved a chunk at a time, every chunk at once (:mod:`flexreshape.analysis.mu_stack`):
+    the same D-G objective evaluated for all its not-yet-converged matrices in one batched call,
+    with one BFGS state per matrix. Warm starts run coarse to fine along frequency (every 16th
+    matrix cold; the matrices between solved ones start from their neighbours' scalings or their
+    interpolation, with one smoothing stage), then matrices whose bound is a local bump or dip over
+    frequency get the cold start as well, and neighbours' better scalings are handed on. The lower
+    bound, for structures of scalar blocks (:mod:`flexreshape.analysis.mu_stack_lower`): power
+    iteration from the top singular pair and from the D-G worst direction and the real-eigenvalue
+    search, batched over the chunk, then neighbour passes that restart the search from a
+    neighbour's perturbation where that neighbour's bound is relatively better; with full blocks,
+    the sequential continuation of :class:`MuSolver` (forward and backward). Every bound is
     certified as for one matrix (``docs/performance.md`` has the measured cost and gaps).
 
     References
@@ -445,7 +557,10 @@ def mu_bounds(M, blk, *, seed=0, maxiter=400, level=None, executor=None, chunk_s
         (stack[i : i + chunk_size], blk, s, maxiter, beta_stop)
         for i, s in zip(starts, seeds, strict=True)
     ]
-    parts = map_tasks(_bounds_chunk, tasks, executor)
+    if M.ndim == 2:
+        parts = [_single_bounds(tasks[0])]
+    else:
+        parts = map_tasks(_bounds_chunk, tasks, executor)
     up, Dc, Dr, G, cert, lo, delta = (np.concatenate([p[i] for p in parts]) for i in range(7))
     # mu >= lower always; an upper bound below a verified lower bound can only be rounding.
     up = np.maximum(up, lo)
