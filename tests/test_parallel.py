@@ -130,6 +130,7 @@ def test_on_result_must_be_callable():
         map_tasks(operator.neg, [1], on_result=3)
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 def test_local_pool_with_one_worker_runs_here_and_with_two_gives_the_same_results(stack, serial):
     with local_pool(1) as ex:
         assert ex is None

@@ -226,6 +226,7 @@ def test_limit_sweep_warns_when_no_controller_can_meet_the_requirements(small):
     assert sw.limit[0] < 1.0
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 def test_limit_sweep_in_a_spawn_pool_is_the_serial_sweep_and_matches_each_alpha(small, spawn_pool):
     from flexreshape.analysis import hinf_norm
     from flexreshape.design import closed_loop, generalized_plant, limit_sweep, performance_limit

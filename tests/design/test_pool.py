@@ -45,6 +45,7 @@ def test_shared_map_in_a_spawn_pool_is_the_direct_evaluation_in_item_order(spawn
     assert shared_map(_gain_at, w, {"G": G}, spawn_pool) == ref
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 def test_shared_map_on_a_dask_local_cluster_is_the_serial_map():
     distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed")
     G = _system()
@@ -134,6 +135,7 @@ def test_robust_phase_analyses_in_a_spawn_pool_are_the_serial_ones(tuned_problem
     assert got[1][2].percent == direct.percent and got[1][1] == rs.critical_frequency
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 def test_a_multi_start_tuning_in_a_spawn_pool_is_the_serial_one(tuned_problem, spawn_pool):
     # ReshapingProblem.tune hands its executor to hinfstruct: two starts, one task each
     p, _ = tuned_problem

@@ -322,6 +322,7 @@ def test_stability_sweep_in_a_process_pool_equals_the_serial_sweep(loops, sweep,
             _same(getattr(s, f.name), getattr(par[name], f.name))
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 def test_certified_sweep_in_a_process_pool_equals_the_serial_one_and_keeps_its_meaning(loops, pool):
     # one alpha, the interval certificate on: same peak, same certificate, in and out of the pool
     import dataclasses
@@ -341,6 +342,7 @@ def test_certified_sweep_in_a_process_pool_equals_the_serial_one_and_keeps_its_m
     assert np.all(dense.lower <= ser.peak_upper[0] * (1 + 1e-9))
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 def test_performance_sweep_and_sensitivity_in_a_process_pool_equal_the_serial_ones(loops, perf, pool):
     import dataclasses
 

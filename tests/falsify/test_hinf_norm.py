@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import control
 import numpy as np
+import pytest
 from falsify_budget import falsify, note
 from hypothesis import given
 from hypothesis import strategies as st
@@ -199,6 +200,7 @@ def evaluation_rtol(A, dt, w):
     return EVAL_RTOL + 32.0 * u * float(kappa)
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 @falsify(800)
 @given(systems())
 def test_hinf_norm_is_within_its_stated_tolerance(case):

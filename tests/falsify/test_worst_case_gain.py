@@ -373,6 +373,7 @@ def _mixed_brute(usys, rng):
     return best
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 # -- the harnesses -------------------------------------------------------------------------------
 @falsify(4)
 @given(modal_systems(), st.integers(0, 2**31 - 1))
@@ -386,6 +387,7 @@ def test_modal_systems_bounds_hold(case, seed):
     _check_bounds("modal", r, brute, must_certify=True, grid="default" if omega is None else omega.size)
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 @falsify(4)
 @given(integrator_loops(), st.integers(0, 2**31 - 1))
 def test_integrator_loops_bounds_hold(case, seed):

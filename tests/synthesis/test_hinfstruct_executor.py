@@ -55,6 +55,7 @@ def test_spawn_process_pool_gives_the_serial_design_bit_for_bit(serial):
         _assert_same_design(_design(ex), serial)
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 def test_dask_local_cluster_gives_the_serial_design_bit_for_bit(serial):
     distributed = pytest.importorskip(
         "distributed", reason="dask.distributed is not installed (pip install 'flexreshape[dask]')")

@@ -66,6 +66,7 @@ def test_spawn_process_pool_gives_the_serial_validation_bit_for_bit(setup, seria
         _assert_same(_validate(setup, ex), serial[0])
 
 
+@pytest.mark.extended  # make test-all / make falsify; make test keeps a cheaper test of the same path
 def test_dask_local_cluster_gives_the_serial_validation_bit_for_bit(setup, serial):
     distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
