@@ -95,7 +95,7 @@ def test_mixed_structure_radius_holds_every_perturbation_tried(eps, slack):
             worst = np.maximum(worst, np.abs(_deviation(N[k], nz, nw, _admissible(rng, eps))))
         for i in range(2):
             for j in range(2):
-                res = optimize.minimize(lambda x: -abs(_deviation(N[k], nz, nw, _param(x, eps))[i, j]),
+                res = optimize.minimize(lambda x, k=k, i=i, j=j: -abs(_deviation(N[k], nz, nw, _param(x, eps))[i, j]),
                                         rng.standard_normal(15), method="Nelder-Mead",
                                         options={"maxiter": 1500, "xatol": 1e-8, "fatol": 1e-10})
                 worst[i, j] = max(worst[i, j], -res.fun)

@@ -42,7 +42,7 @@ def _admissible(rng, blk, eps):
     n = int(sum(abs(r) for r, _ in blk))
     D = np.zeros((n, n), dtype=complex)
     i = 0
-    for r, c in blk:
+    for r, _ in blk:
         k = abs(int(r))
         D[i : i + k, i : i + k] = np.eye(k) * (rng.uniform(-1, 1) if r < 0 else
                                               rng.uniform() * np.exp(2j * np.pi * rng.uniform()))

@@ -28,8 +28,8 @@ from .limits import (
     performance_limit,
     sensitivity_bounds,
 )
-from .pole_floor import DecayFloor
 from .plant import GeneralizedPlant, closed_loop, generalized_plant, lpv_controller_usys
+from .pole_floor import DecayFloor
 from .problem import ReshapingProblem, RobustPhase, WorstCasePhase, design_controller
 from .reference import (
     ModalForm,

@@ -178,7 +178,9 @@ def figure16_band_detail(path, measured: ClosedLoopFRF, predicted: PredictedResp
     with np.errstate(divide="ignore"):
         for ch, ax in enumerate(axes):
             nom = np.abs(predicted.T_ry[mp, ch])
-            rel = lambda g: 20 * np.log10(g / nom)  # noqa: E731
+            def rel(g, nom=nom):
+                return 20 * np.log10(g / nom)
+
             ax.fill_between(f, np.maximum(rel(olo[mp, ch]), -60), rel(ohi[mp, ch]), color="tab:orange", alpha=0.25,
                             lw=0, label=f"certified band of the whole set, |Delta| <= {predicted.epsilon:g}")
             ax.fill_between(f, rel(gmin[mp, ch]), rel(gmax[mp, ch]), color="tab:blue", alpha=0.35, lw=0,
