@@ -205,7 +205,12 @@ def abscissa_gradient(plant: AugmentedPlant, Acl):
     """
     w, vl, vr = scipy.linalg.eig(Acl, left=True, right=True)
     k = int(np.argmax(w.real))
-    x, y = vr[:, k], vl[:, k]
+    return float(w[k].real), np.real(eigenvalue_sensitivity(plant, vr[:, k], vl[:, k]))
+
+
+def eigenvalue_sensitivity(plant: AugmentedPlant, x, y) -> np.ndarray:
+    """``d lambda / d Kbar = (B2bar^T y*) (C2bar x)^T / (y^H x)`` (complex) of the eigenvalue with
+    right and left eigenvectors ``x``, ``y`` of the closed loop."""
     p = plant.B2bar.T @ y.conj()
     q = plant.C2bar @ x
     # at a defective (non-derogatory double) eigenvalue y^H x vanishes and the derivative is
@@ -214,8 +219,7 @@ def abscissa_gradient(plant: AugmentedPlant, Acl):
     floor = 1e-10 * np.linalg.norm(x) * np.linalg.norm(y)
     if abs(yx) < floor:
         yx = floor if yx == 0 else floor * yx / abs(yx)
-    G = np.real(p[:, None] * q[None, :] / yx)
-    return float(w[k].real), G
+    return p[:, None] * q[None, :] / yx
 
 
 @dataclass(frozen=True, eq=False)

@@ -47,7 +47,7 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import ArgumentError, DimensionError
-from .closed_loop import AugmentedPlant, augment, partition
+from .closed_loop import AugmentedPlant, augment, eigenvalue_sensitivity, partition
 
 
 @dataclass(frozen=True)
@@ -182,14 +182,7 @@ def region_pieces(loop: AugmentedPlant, Kbar: np.ndarray, region: PoleRegion, le
     keep = region.covers(w) & (w.imag >= -1e-12 * np.maximum(1.0, np.abs(w))) & (v >= level)
     out = []
     for k in np.flatnonzero(keep)[np.argsort(-v[keep])]:
-        x, y = vr[:, k], vl[:, k]
-        p = loop.B2bar.T @ y.conj()
-        q = loop.C2bar @ x
-        yx = y.conj() @ x
-        floor = 1e-10 * np.linalg.norm(x) * np.linalg.norm(y)
-        if abs(yx) < floor:
-            yx = floor if yx == 0 else floor * yx / abs(yx)
-        G = np.real((dre[k] - 1j * dim[k]) * p[:, None] * q[None, :] / yx)
+        G = np.real((dre[k] - 1j * dim[k]) * eigenvalue_sensitivity(loop, vr[:, k], vl[:, k]))
         out.append((float(v[k]), complex(w[k]), G))
     return out
 
