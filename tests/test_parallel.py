@@ -171,3 +171,71 @@ def test_the_cli_refuses_a_scheduler_that_does_not_answer_before_running_anythin
     err = capsys.readouterr().err
     assert rc == 1 and "--scheduler" in err and "127.0.0.1:9" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def _gain_task(inputs, sys, k):
+    # a StateSpace in the shared inputs and one in the task's own arguments
+    return float(inputs["scale"].D[0, 0] * sys.D[0, 0] * k)
+
+
+def _stream_run(executor):
+    """Tasks submitted while earlier results come in: each result k > 0 asks for task 10 k."""
+    import control
+
+    from flexreshape.parallel import TaskStream, shared_call
+
+    stream = TaskStream(executor)
+    task = shared_call(_gain_task, {"scale": control.ss([], [], [], [[2.0]])}, executor)
+    for k in range(4):
+        stream.submit(("first", k), task, control.ss([], [], [], [[3.0]]), k)
+    got = {}
+    for key, value in stream.finished():
+        got[key] = value
+        if key[0] == "first" and key[1] > 0:
+            stream.submit(("then", key[1]), task, control.ss([], [], [], [[1.0]]), 10 * key[1])
+    return got
+
+
+@pytest.mark.parametrize("where", ["serial", "pool", "dask"])
+def test_task_stream_runs_tasks_submitted_while_iterating_and_gives_the_serial_results(where, pool, request):
+    executor = {"serial": None, "pool": pool}.get(where) or (
+        request.getfixturevalue("dask_client") if where == "dask" else None)
+    got = _stream_run(executor)
+    expected = {**{("first", k): 6.0 * k for k in range(4)}, **{("then", k): 20.0 * k for k in (1, 2, 3)}}
+    assert got == expected
+
+
+def test_task_stream_yields_in_submission_order_here_and_reraises_a_task_error(pool):
+    from flexreshape.parallel import TaskStream
+
+    stream = TaskStream(None)
+    for k in (3, 1, 2):
+        stream.submit(k, operator.neg, k)
+    assert [key for key, _ in stream.finished()] == [3, 1, 2]
+    stream = TaskStream(pool)
+    stream.submit("bad", _divide_by_zero, 1)
+    with pytest.raises(ZeroDivisionError):
+        list(stream.finished())
+    with pytest.raises(TypeError, match="executor must be None"):
+        TaskStream(object())
+
+
+def _started_at(pause):
+    import time
+
+    t = time.monotonic()
+    time.sleep(pause)
+    return t
+
+
+def test_task_stream_starts_a_queued_task_of_higher_priority_first(pool):
+    from flexreshape.parallel import TaskStream
+
+    stream = TaskStream(pool)      # two workers: three tasks at a time
+    for k in range(9):
+        stream.submit(("low", k), _started_at, 0.3)
+    stream.submit("high", _started_at, 0.0, priority=1)
+    got = dict(stream.finished())
+    low = sorted(v for k, v in got.items() if k != "high")
+    # the three first low tasks were already handed over; the high one goes before the other six
+    assert got["high"] < low[3]

@@ -17,21 +17,24 @@ a :class:`Shared` pickles its value once, with each ``StateSpace`` reduced to it
 time and signal names (a private dispatch table of its own pickler: nothing is registered
 globally), and unpickles it once per worker process; :func:`shared_map` is :func:`map_tasks` with
 such inputs. :func:`chain_tasks` (:func:`shared_chain`) runs two-step tasks whose second steps
-start as soon as their first steps end.
+start as soon as their first steps end; a :class:`TaskStream` takes tasks while earlier ones run
+and hands their results back as they finish (tasks whose inputs are other tasks' results, in one
+queue that keeps every worker busy).
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
+import heapq
 import io
 import os
 import pickle
 from collections import OrderedDict
 from contextlib import contextmanager
 
-__all__ = ["SCHEDULER_ENV", "WORKERS_ENV", "Shared", "chain_tasks", "local_pool", "map_tasks",
-           "shared_chain", "shared_map", "usable_cores"]
+__all__ = ["SCHEDULER_ENV", "WORKERS_ENV", "Shared", "TaskStream", "chain_tasks", "keep_pool", "local_pool", "map_tasks",
+           "shared_call", "shared_chain", "shared_map", "usable_cores"]
 
 #: Environment variable: number of worker processes of :func:`local_pool` (default: usable cores).
 WORKERS_ENV = "FLEXRESHAPE_WORKERS"
@@ -132,6 +135,95 @@ def chain_tasks(first, then, items, executor=None) -> list:
     return [seconds[k].result() for k in range(len(items))]
 
 
+class TaskStream:
+    """Tasks handed to an executor while earlier ones run, their results taken as they finish.
+
+    ``stream.submit(key, func, *args, priority=p)`` queues ``func(*args)`` (the arguments pickled
+    as a :class:`Shared` value is, python-control systems included; ``func`` as made by
+    :func:`shared_call` for inputs that many tasks read); iterating over :meth:`finished` yields
+    ``(key, result)`` for every task, also those submitted during the iteration: the consumer
+    submits the tasks that need a result as soon as it is in, so the steps of a computation share
+    one queue and no worker waits for a step to end everywhere. A process pool gets one task
+    more than it has workers at a time, the queued task of highest ``priority`` first (then the
+    earliest submitted): a long task that becomes ready late still starts early. A dask
+    ``Client`` gets every task at once, with its ``priority``. Without an executor each task runs
+    at its ``submit``, here, and the results come in submission order.
+
+    Every task is a pure function of its arguments, so the results do not depend on the executor
+    or on the order in which they finish; a consumer must not let that order reach its results.
+
+    Parameters
+    ----------
+    executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
+        As :func:`map_tasks`'s (a ``Client`` is recognised by its ``gather`` method).
+
+    Raises
+    ------
+    TypeError
+        If ``executor`` has no ``submit`` method.
+    """
+
+    def __init__(self, executor=None):
+        if executor is not None and not callable(getattr(executor, "submit", None)):
+            raise TypeError(
+                "executor must be None, a concurrent.futures Executor or a dask.distributed Client "
+                f"(an object with submit), got {type(executor).__name__}"
+            )
+        self._ex = executor
+        self._dask = executor is not None and callable(getattr(executor, "gather", None))
+        workers = getattr(executor, "_max_workers", None)
+        self._limit = (int(workers) if isinstance(workers, int) and workers > 0 else usable_cores()) + 1
+        self._ready: list = []          # (key, result) run here, not yet yielded
+        self._queued: list = []         # heap of (-priority, submission number, key, func, args)
+        self._running: dict = {}        # future -> (submission number, key)
+        self._count = 0
+
+    def submit(self, key, func, *args, priority: float = 0) -> None:
+        """Queue ``func(*args)`` under ``key`` (any label); higher ``priority`` starts first."""
+        self._count += 1
+        if self._ex is None:
+            self._ready.append((key, func(*args)))
+        elif self._dask:
+            fut = self._ex.submit(_Unpacking(func), _Args(args), pure=False, priority=priority)
+            self._running[fut] = (self._count, key)
+        else:
+            heapq.heappush(self._queued, (-float(priority), self._count, key, func, args))
+            self._start()
+
+    def _start(self):
+        while self._queued and len(self._running) < self._limit:
+            _, n, key, func, args = heapq.heappop(self._queued)
+            self._running[self._ex.submit(_Unpacking(func), _Args(args))] = (n, key)
+
+    def finished(self):
+        """``(key, result)`` of every task, as they finish; a failed task's exception is raised
+        here (the tasks still queued are dropped; the running ones are the executor's, e.g.
+        :func:`local_pool`'s exit cancels them)."""
+        while self._ready or self._running:
+            if self._ready:
+                yield self._ready.pop(0)
+                continue
+            done = self._wait()
+            fut = min(done, key=lambda f: self._running[f][0])
+            _, key = self._running.pop(fut)
+            try:
+                value = fut.result()
+            except BaseException:
+                self._queued.clear()
+                raise
+            self._start()
+            yield key, value
+
+    def _wait(self):
+        if self._dask:
+            from dask.distributed import wait
+
+            return wait(list(self._running), return_when="FIRST_COMPLETED").done
+        import concurrent.futures as cf
+
+        return cf.wait(list(self._running), return_when=cf.FIRST_COMPLETED).done
+
+
 def _statespace(A, B, C, D, dt, inputs, outputs, states, name):
     import control
 
@@ -195,13 +287,7 @@ class Shared:
 
     def _pickled(self) -> bytes:
         if self._blob is None:
-            import control
-
-            buf = io.BytesIO()
-            pickler = pickle.Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL)
-            pickler.dispatch_table = {control.StateSpace: _reduce_statespace}
-            pickler.dump(self._value)
-            self._blob = buf.getvalue()
+            self._blob = _dumps(self._value)
             self._key = hashlib.sha256(self._blob).hexdigest()
         return self._blob
 
@@ -213,6 +299,41 @@ class Shared:
 
 
 _MISSING = object()
+
+
+def _dumps(value) -> bytes:
+    """``pickle.dumps(value)`` with every python-control ``StateSpace`` reduced to its data."""
+    import control
+
+    buf = io.BytesIO()
+    pickler = pickle.Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL)
+    pickler.dispatch_table = {control.StateSpace: _reduce_statespace}
+    pickler.dump(value)
+    return buf.getvalue()
+
+
+class _Args:
+    """A task's own arguments, pickled as :class:`Shared` pickles (``StateSpace`` reduced) but
+    not kept in the worker after the task."""
+
+    def __init__(self, args):
+        self.args = args
+
+    def __getstate__(self):
+        return {"blob": _dumps(self.args)}
+
+    def __setstate__(self, state):
+        self.args = pickle.loads(state["blob"])
+
+
+class _Unpacking:
+    """``func(*packed.args)``: the task that a :class:`TaskStream` hands to an executor."""
+
+    def __init__(self, func):
+        self.func = func
+
+    def __call__(self, packed: _Args):
+        return self.func(*packed.args)
 
 
 def shared_map(func, items, inputs: dict, executor=None, on_result=None) -> list:
@@ -261,6 +382,16 @@ def shared_chain(first, then, items, inputs: dict, executor=None) -> list:
         return [then(inputs, item, first(inputs, item)) for item in items]
     held = Shared(inputs)
     return chain_tasks(_Call(first, held), _Call(then, held), items, executor)
+
+
+def shared_call(func, inputs: dict, executor=None):
+    """``lambda *args: func(inputs, *args)`` as a task for ``executor`` (e.g. a
+    :class:`TaskStream`'s): with an executor, ``inputs`` travel in one :class:`Shared` (pickled
+    once for all the tasks made from this call, unpickled once per worker); without one, the
+    inputs themselves."""
+    if executor is None:
+        return functools.partial(func, inputs)
+    return _Call(func, Shared(inputs))
 
 
 class _Call:
@@ -348,11 +479,55 @@ def local_pool(n_workers=None):
     if n == 1:
         yield None
         return
-    import concurrent.futures as cf
-    import multiprocessing
-
-    ex = cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+    kept = _KEPT[-1] if _KEPT else None
+    if kept is not None and kept[0] == n:
+        if kept[1] is None:
+            kept[1] = _spawn_pool(n)
+        try:
+            yield kept[1]
+        except BaseException:
+            # the queued tasks of a failed block go; the next block starts a fresh pool
+            kept[1].shutdown(wait=True, cancel_futures=True)
+            kept[1] = None
+            raise
+        return
+    ex = _spawn_pool(n)
     try:
         yield ex
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _spawn_pool(n):
+    import concurrent.futures as cf
+    import multiprocessing
+
+    return cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+
+
+# open keep_pool blocks: [number of workers, pool or None until first used]
+_KEPT: list = []
+
+
+@contextmanager
+def keep_pool():
+    """Within this block, :func:`local_pool` calls with the default number of workers share one
+    process pool, started at the first of them and shut down at the end of the block (the
+    stages of one ``reproduce`` run: the workers start and import once). A block of
+    ``local_pool`` that ends with an exception shuts the pool down (cancelling its queued tasks)
+    and the next one starts a new pool. Nothing changes with a scheduler (``FLEXRESHAPE_SCHEDULER``),
+    with one worker, or for an explicit ``n_workers`` other than the default.
+
+    Raises
+    ------
+    ValueError
+        If ``FLEXRESHAPE_WORKERS`` is invalid.
+    """
+    slot = [usable_cores(), None]
+    _KEPT.append(slot)
+    try:
+        yield
+    finally:
+        _KEPT.pop()
+        if slot[1] is not None:
+            slot[1].shutdown(wait=True, cancel_futures=True)

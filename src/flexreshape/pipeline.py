@@ -48,6 +48,7 @@ import numpy as np
 from . import __version__, atomic
 from .code_digest import function_digest, package_digest
 from .errors import RunDirectoryError, StageMissing, UnverifiedInput
+from .parallel import keep_pool
 
 FORMAT = 2  # of the stage records and the manifest (format 1: no content hashes)
 STATE_DIR = ".stages"
@@ -1012,7 +1013,9 @@ def run_pipeline(out, stages: list[Stage], config: dict, *, force=False, log=Non
         ctx.order, ctx.stage_configs = order, configs
         evaluate(ctx.out, order, configs, ctx.codes, ctx.states)
         _write_outputs(ctx, shown)
-        _run_interruptible(ctx, stages, shown, require_inputs=True)
+        # the stages' process pools are one pool: its workers start and import once per run
+        with keep_pool():
+            _run_interruptible(ctx, stages, shown, require_inputs=True)
         return _write_outputs(ctx, shown)
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from flexreshape.analysis import robust_stability, worst_case_gain
 from flexreshape.analysis.frequency_grid import analysis_grid
 from flexreshape.analysis.sensitivity import margin_sensitivity
-from flexreshape.parallel import map_tasks
+from flexreshape.parallel import TaskStream, map_tasks
 from flexreshape.uncertain import UncertainSystem
 
 from ._alpha import _check_alphas, _controller_at
@@ -323,42 +323,53 @@ def stability_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, subsets:
     ----------
     Paper §4.1 and Fig. 14; MATLAB ``robstab`` / ``mussv``.
     """
-    alphas = _check_alphas(alphas)
-    loops = list(loops)
-    if len(loops) != alphas.size:
-        raise ValueError(f"stability_sweep: {len(loops)} loops for {alphas.size} alphas")
-    omega = np.unique(np.asarray(omega, dtype=float).ravel())
-    subsets = uncertainty_subsets(loops[0]) if subsets is None else dict(subsets)
-    picked = (np.arange(alphas.size) if subset_alphas is None
-              else _nearest(alphas, _check_alphas(subset_alphas, "subset_alphas")))
-    plan = {name: (np.arange(alphas.size) if name == "combined" else picked) for name in subsets}
-    jobs = [(name, k) for name in subsets for k in plan[name]]
-    tasks = [(subset_system(loops[k], subsets[name]), omega, seed, certify) for name, k in jobs]
+    plan = _StabilityPlan(loops, alphas, omega, subsets, subset_alphas, certify, seed)
+    results = map_tasks(_stability_task, plan.tasks, executor,
+                        on_result=lambda i, rs: plan.report(progress, i, rs))
+    return plan.sweeps(results)
 
-    def report(i, rs):
-        name, k = jobs[i]
-        _progress(progress, f"robust stability [{name}] alpha = {alphas[k]:+.2f} ({i + 1}/{len(jobs)}): "
+
+class _StabilityPlan:
+    """The (subset, alpha) tasks of :func:`stability_sweep` and the sweeps from their results."""
+
+    def __init__(self, loops, alphas, omega, subsets, subset_alphas, certify, seed):
+        alphas = _check_alphas(alphas)
+        loops = list(loops)
+        if len(loops) != alphas.size:
+            raise ValueError(f"stability_sweep: {len(loops)} loops for {alphas.size} alphas")
+        self.alphas = alphas
+        self.omega = omega = np.unique(np.asarray(omega, dtype=float).ravel())
+        self.subsets = uncertainty_subsets(loops[0]) if subsets is None else dict(subsets)
+        picked = (np.arange(alphas.size) if subset_alphas is None
+                  else _nearest(alphas, _check_alphas(subset_alphas, "subset_alphas")))
+        self.plan = {name: (np.arange(alphas.size) if name == "combined" else picked) for name in self.subsets}
+        self.jobs = [(name, int(k)) for name in self.subsets for k in self.plan[name]]
+        self.tasks = [(subset_system(loops[k], self.subsets[name]), omega, seed, certify) for name, k in self.jobs]
+
+    def report(self, progress, i, rs):
+        name, k = self.jobs[i]
+        _progress(progress, f"robust stability [{name}] alpha = {self.alphas[k]:+.2f} ({i + 1}/{len(self.jobs)}): "
                             f"mu in [{rs.mu_lower_peak:.4g}, {rs.mu_upper_peak:.4g}]")
 
-    results = map_tasks(_stability_task, tasks, executor, on_result=report)
-    out = {}
-    for name, blocks in subsets.items():
-        rows = []
-        idx = plan[name]
-        for rs in (r for (n, _), r in zip(jobs, results, strict=True) if n == name):
-            lo = _on_grid(omega, rs.omega, rs.mu_lower).astype(float)
-            lo[lo <= 0] = np.nan
-            rows.append((_on_grid(omega, rs.omega, rs.mu_upper), lo, rs))
-        out[name] = StabilitySweep(
-            subset=name, blocks=tuple(blocks), alphas=alphas[idx], omega=omega,
-            mu_upper=np.array([r[0] for r in rows]), mu_lower=np.array([r[1] for r in rows]),
-            peak_upper=np.array([r[2].mu_upper_peak for r in rows]),
-            peak_lower=np.array([r[2].mu_lower_peak for r in rows]),
-            critical_frequency=np.array([r[2].critical_frequency for r in rows]),
-            destabilizing=tuple(r[2].destabilizing_blocks for r in rows),
-            fully_certified=np.array([bool(r[2].fully_certified) for r in rows]),
-        )
-    return out
+    def sweeps(self, results) -> dict:
+        omega, out = self.omega, {}
+        for name, blocks in self.subsets.items():
+            rows = []
+            idx = self.plan[name]
+            for rs in (r for (n, _), r in zip(self.jobs, results, strict=True) if n == name):
+                lo = _on_grid(omega, rs.omega, rs.mu_lower).astype(float)
+                lo[lo <= 0] = np.nan
+                rows.append((_on_grid(omega, rs.omega, rs.mu_upper), lo, rs))
+            out[name] = StabilitySweep(
+                subset=name, blocks=tuple(blocks), alphas=self.alphas[idx], omega=omega,
+                mu_upper=np.array([r[0] for r in rows]), mu_lower=np.array([r[1] for r in rows]),
+                peak_upper=np.array([r[2].mu_upper_peak for r in rows]),
+                peak_lower=np.array([r[2].mu_lower_peak for r in rows]),
+                critical_frequency=np.array([r[2].critical_frequency for r in rows]),
+                destabilizing=tuple(r[2].destabilizing_blocks for r in rows),
+                fully_certified=np.array([bool(r[2].fully_certified) for r in rows]),
+            )
+        return out
 
 
 @dataclass(frozen=True)
@@ -493,76 +504,138 @@ def performance_sweep(loops: Sequence[UncertainSystem], alphas, omega, *, channe
     ----------
     Paper §4.1, Fig. 15; main loop theorem (Zhou, Doyle, Glover 1996, Thm. 11.9); MATLAB ``wcgain``.
     """
-    alphas = _check_alphas(alphas)
-    loops = list(loops)
-    if len(loops) != alphas.size:
-        raise ValueError(f"performance_sweep: {len(loops)} loops for {alphas.size} alphas")
-    eps = [float(e) for e in epsilons]
-    if not eps or any(not np.isfinite(e) or e <= 0 for e in eps):
-        raise ValueError(f"performance_sweep: epsilons must be finite and > 0, got {epsilons!r}")
-    omega = np.unique(np.asarray(omega, dtype=float).ravel())
-    if names is None:
-        names = (("d_r1", "d_r2", "d_n1", "u_k1", "u_k2"), ("e_p1", "e_u1", "e_u2", "y_k1"))
-    chans = {ch: [channel_system(M, ch, *names) for M in loops] for ch in channels}
-    # every (channel, epsilon, alpha) in report order; None where a destabilising perturbation of
-    # size <= epsilon is known (no sweep)
-    jobs, todo = [], []
-    for ch in channels:
-        for e in eps:
-            for k in range(alphas.size):
-                unbounded = mu_lower is not None and e * float(mu_lower[k]) >= 1.0
-                jobs.append((ch, e, k, None if unbounded else len(todo)))
-                if not unbounded:
-                    todo.append((ch, e, k))
-    told = [0]
+    plan = _PerformancePlan(loops, alphas, omega, channels, epsilons, names, unweight, curve_points, seed)
+    got = {c: None for c in plan.cases if plan.unbounded(c, mu_lower)}
+    todo = [c for c in plan.cases if c not in got]
 
     def report(i, wc):
-        # in report order: the unbounded cases before task i, then task i
-        while told[0] < len(jobs):
-            ch, e, k, t = jobs[told[0]]
-            if t is not None and t > i:
-                return
-            told[0] += 1
-            head = (f"worst-case gain [{ch}, epsilon = {e:g}] alpha = {alphas[k]:+.2f} "
-                    f"({told[0]}/{len(jobs)}): ")
-            if t is None:
+        got[todo[i]] = wc
+        plan.report(progress, got, mu_lower)
+
+    map_tasks(_worst_case_task, [plan.task(c) for c in todo], executor, on_result=report)
+    plan.report(progress, got, mu_lower)
+    return plan.sweeps(got)
+
+
+class _PerformancePlan:
+    """The (channel, epsilon, alpha) cases of :func:`performance_sweep` and the sweeps from their
+    results (None for a case whose gain a destabilising perturbation makes unbounded)."""
+
+    def __init__(self, loops, alphas, omega, channels, epsilons, names, unweight, curve_points, seed):
+        alphas = _check_alphas(alphas)
+        loops = list(loops)
+        if len(loops) != alphas.size:
+            raise ValueError(f"performance_sweep: {len(loops)} loops for {alphas.size} alphas")
+        eps = [float(e) for e in epsilons]
+        if not eps or any(not np.isfinite(e) or e <= 0 for e in eps):
+            raise ValueError(f"performance_sweep: epsilons must be finite and > 0, got {epsilons!r}")
+        if names is None:
+            names = (("d_r1", "d_r2", "d_n1", "u_k1", "u_k2"), ("e_p1", "e_u1", "e_u2", "y_k1"))
+        self.alphas, self.eps, self.channels = alphas, eps, tuple(channels)
+        self.omega = np.unique(np.asarray(omega, dtype=float).ravel())
+        self.chans = {ch: [channel_system(M, ch, *names) for M in loops] for ch in channels}
+        self.unweight, self.curve_points, self.seed = unweight, curve_points, seed
+        # every (channel, epsilon, alpha index) in report order
+        self.cases = [(ch, e, k) for ch in channels for e in eps for k in range(alphas.size)]
+        self._told = 0
+
+    @staticmethod
+    def unbounded(case, mu_lower) -> bool:
+        """A perturbation of size <= epsilon is known to destabilise the loop (no sweep)."""
+        return mu_lower is not None and case[1] * float(mu_lower[case[2]]) >= 1.0
+
+    def task(self, case):
+        ch, e, k = case
+        return self.chans[ch][k].scaled(e), self.omega, self.seed
+
+    def report(self, progress, got, mu_lower):
+        """Progress lines, in report order, of the cases whose results are in."""
+        while self._told < len(self.cases) and self.cases[self._told] in got:
+            ch, e, k = self.cases[self._told]
+            wc = got[self.cases[self._told]]
+            self._told += 1
+            head = (f"worst-case gain [{ch}, epsilon = {e:g}] alpha = {self.alphas[k]:+.2f} "
+                    f"({self._told}/{len(self.cases)}): ")
+            if wc is None:
                 _progress(progress, head + f"not robustly stable (mu >= {mu_lower[k]:.4g} > "
                                            "1/epsilon), gain unbounded")
             else:
                 _progress(progress, head + f"[{wc.lower:.4g}, {wc.upper:.4g}]")
 
-    results = map_tasks(_worst_case_task, [(chans[ch][k].scaled(e), omega, seed) for ch, e, k in todo],
-                        executor, on_result=report)
-    report(len(todo), None)
-    out = {}
-    for ch in channels:
-        nominal = np.array([np.linalg.svd(_freqresp(C.nominal(), omega), compute_uv=False)[:, 0]
-                            for C in chans[ch]])
-        for e in eps:
-            rows = []
-            for k in range(alphas.size):
-                if (ch, e, k) not in todo:
-                    rows.append((np.full(omega.size, np.inf), np.full(omega.size, np.nan),
-                                 _UNSTABLE))
-                    continue
-                wc = results[todo.index((ch, e, k))]
-                lo = _on_grid(omega, wc.omega, wc.lower_per_freq).astype(float)
-                lo[lo <= 0] = np.nan
-                rows.append((_on_grid(omega, wc.omega, wc.upper_per_freq), lo, wc))
-            curve = _curve(chans[ch], rows, omega, e, curve_points, seed)
-            out[(ch, e)] = PerformanceSweep(
-                channel=ch, epsilon=e, alphas=alphas, omega=omega,
-                upper=np.array([r[0] for r in rows]), lower=np.array([r[1] for r in rows]),
-                nominal=nominal,
-                unweight=(np.ones(omega.size) if unweight is None else np.asarray(unweight[ch])),
-                peak_upper=np.array([r[2].upper for r in rows]),
-                peak_lower=np.array([r[2].lower for r in rows]),
-                critical_frequency=np.array([r[2].critical_frequency for r in rows]),
-                delta=tuple(r[2].delta for r in rows),
-                fully_certified=np.array([bool(r[2].fully_certified) for r in rows]),
-                curve_omega=curve[0], curve_upper=curve[1], curve_lower=curve[2],
-            )
-    return out
+    def sweeps(self, got) -> dict:
+        omega, alphas, out = self.omega, self.alphas, {}
+        for ch in self.channels:
+            nominal = np.array([np.linalg.svd(_freqresp(C.nominal(), omega), compute_uv=False)[:, 0]
+                                for C in self.chans[ch]])
+            for e in self.eps:
+                rows = []
+                for k in range(alphas.size):
+                    wc = got[(ch, e, k)]
+                    if wc is None:
+                        rows.append((np.full(omega.size, np.inf), np.full(omega.size, np.nan),
+                                     _UNSTABLE))
+                        continue
+                    lo = _on_grid(omega, wc.omega, wc.lower_per_freq).astype(float)
+                    lo[lo <= 0] = np.nan
+                    rows.append((_on_grid(omega, wc.omega, wc.upper_per_freq), lo, wc))
+                curve = _curve(self.chans[ch], rows, omega, e, self.curve_points, self.seed)
+                out[(ch, e)] = PerformanceSweep(
+                    channel=ch, epsilon=e, alphas=alphas, omega=omega,
+                    upper=np.array([r[0] for r in rows]), lower=np.array([r[1] for r in rows]),
+                    nominal=nominal,
+                    unweight=(np.ones(omega.size) if self.unweight is None else np.asarray(self.unweight[ch])),
+                    peak_upper=np.array([r[2].upper for r in rows]),
+                    peak_lower=np.array([r[2].lower for r in rows]),
+                    critical_frequency=np.array([r[2].critical_frequency for r in rows]),
+                    delta=tuple(r[2].delta for r in rows),
+                    fully_certified=np.array([bool(r[2].fully_certified) for r in rows]),
+                    curve_omega=curve[0], curve_upper=curve[1], curve_lower=curve[2],
+                )
+        return out
+
+
+def _run_sweeps(splan, pplan, wc_idx, progress, executor):
+    """The stability and worst-case tasks of :func:`analyze_design` in one queue.
+
+    The combined sweeps at the worst-case alphas go first: their verified lower bounds decide
+    which worst-case gains are unbounded (:meth:`_PerformancePlan.unbounded`, as
+    :func:`performance_sweep` decides from ``mu_lower``), and the others start as soon as those
+    are in, ahead of the remaining stability tasks (larger epsilon first: the longer bisections).
+    Returns ``(stability results by job index, worst-case results by case)``, the same for every
+    executor.
+    """
+    positions: dict = {}
+    for j, k in enumerate(wc_idx):
+        positions.setdefault(k, []).append(j)
+    mu_lower = np.full(len(wc_idx), np.nan)
+    jobs = splan.jobs
+    first = [i for i, (n, k) in enumerate(jobs) if n == "combined" and k in positions and pplan is not None]
+    stream = TaskStream(executor)
+    for i in first + [i for i in range(len(jobs)) if i not in set(first)]:
+        stream.submit(("stab", i), _stability_task, splan.tasks[i])
+    stab_res, got, told = {}, {}, 0
+    for key, value in stream.finished():
+        if key[0] == "wc":
+            got[key[1]] = value
+            pplan.report(progress, got, mu_lower)
+            continue
+        i = key[1]
+        stab_res[i] = value
+        while told in stab_res:
+            splan.report(progress, told, stab_res[told])
+            told += 1
+        name, k = jobs[i]
+        if pplan is None or name != "combined" or k not in positions:
+            continue
+        for j in positions[k]:
+            mu_lower[j] = value.mu_lower_peak
+            for case in (c for c in pplan.cases if c[2] == j):
+                if pplan.unbounded(case, mu_lower):
+                    got[case] = None
+                else:
+                    stream.submit(("wc", case), _worst_case_task, pplan.task(case), priority=1.0 + case[1])
+        pplan.report(progress, got, mu_lower)
+    return stab_res, got
 
 
 def _worst_case_task(item):
@@ -758,9 +831,17 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
     _progress(progress, f"robust stability on {omega.size} frequencies "
                         f"({omega[0] / (2 * np.pi):.3g}-{omega[-1] / (2 * np.pi):.3g} Hz), "
                         f"worst-case gains on {w_wc.size}")
-    stab = stability_sweep(loops, alphas, omega, subsets=subsets,
-                           subset_alphas=five if subset_alphas is None else subset_alphas,
-                           certify=certify, seed=seed, progress=progress, executor=executor)
+    wc_idx = _nearest(alphas, five if wc_alphas is None else _check_alphas(wc_alphas, "wc_alphas"))
+    unweight = {"p": 1.0 / np.abs(_freqresp(weights.W_p, w_wc)[:, 0, 0]),
+                "u1": 1.0 / np.abs(_freqresp(weights.W_u, w_wc)[:, 0, 0])}
+    gp = generalized_plant(G_exp, reference, weights, alpha=float(alphas[0]))
+    splan = _StabilityPlan(loops, alphas, omega, subsets, five if subset_alphas is None else subset_alphas,
+                           certify, seed)
+    pplan = (_PerformancePlan([loops[k] for k in wc_idx], alphas[wc_idx], w_wc, ("p", "u1"), epsilons,
+                              (gp.input_names, gp.output_names), unweight, curve_points, seed)
+             if epsilons else None)
+    stab_res, got = _run_sweeps(splan, pplan, [int(k) for k in wc_idx], progress, executor)
+    stab = splan.sweeps([stab_res[i] for i in range(len(splan.jobs))])
     # which blocks limit the margin (robstab's info.Sensitivity), at the alpha and frequency where
     # the combined lower bound peaks
     comb = stab["combined"]
@@ -771,14 +852,7 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
     _progress(progress, "margin sensitivity at alpha = {:+.2f}, {:.4g} Hz: {}".format(
         comb.alphas[k_c], comb.critical_frequency[k_c] / (2 * np.pi),
         ", ".join(f"{n} {v:.0f} %" for n, v in sens.dominant(3))))
-    wc_idx = _nearest(alphas, five if wc_alphas is None else _check_alphas(wc_alphas, "wc_alphas"))
-    unweight = {"p": 1.0 / np.abs(_freqresp(weights.W_p, w_wc)[:, 0, 0]),
-                "u1": 1.0 / np.abs(_freqresp(weights.W_u, w_wc)[:, 0, 0])}
-    gp = generalized_plant(G_exp, reference, weights, alpha=float(alphas[0]))
-    perf = performance_sweep([loops[k] for k in wc_idx], alphas[wc_idx], w_wc, epsilons=epsilons,
-                             names=(gp.input_names, gp.output_names), unweight=unweight,
-                             mu_lower=stab["combined"].peak_lower[wc_idx], curve_points=curve_points,
-                             seed=seed, progress=progress, executor=executor) if epsilons else {}
+    perf = pplan.sweeps(got) if pplan is not None else {}
     sensing = None
     if G_sys is not None:
         _progress(progress, "virtual sensing (Fig. 18)")

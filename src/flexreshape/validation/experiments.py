@@ -275,6 +275,18 @@ def closed_loop_experiments(testbed: EsaTestbed, controller, schedule: Excitatio
     Paper §4.2 and Fig. 16 ("the reference signals r ... are the same as the open loop
     identification signals u shown in Fig. 2a").
     """
+    a, jobs, inputs = experiment_plan(testbed, controller, schedule, alphas, path=path, seed=seed,
+                                      out_dir=out_dir)
+    done = shared_map(_experiment_task, jobs, inputs, executor,
+                      on_result=None if on_result is None else (lambda i, r: on_result()))
+    n = len(schedule.u)
+    return {float(al): tuple(done[k * n:(k + 1) * n]) for k, al in enumerate(a)}
+
+
+def experiment_plan(testbed, controller, schedule, alphas, *, path="exact", seed=0, out_dir=None):
+    """The checked arguments of :func:`closed_loop_experiments` as tasks: ``(alphas, jobs,
+    inputs)``, each job ``(alpha, j, recording directory or None)`` one run of
+    ``_experiment_task(inputs, job)``, in the order alpha by alpha, then schedule experiment."""
     _check_testbed(testbed)
     if not isinstance(schedule, ExcitationSchedule):
         raise TypeError(f"schedule must be an ident ExcitationSchedule, got {type(schedule).__name__}")
@@ -289,10 +301,7 @@ def closed_loop_experiments(testbed: EsaTestbed, controller, schedule: Excitatio
             for al in a for j in range(len(schedule.u))]
     inputs = {"testbed": testbed, "controller": controller, "schedule": schedule, "path": path,
               "seed": int(seed)}
-    done = shared_map(_experiment_task, jobs, inputs, executor,
-                      on_result=None if on_result is None else (lambda i, r: on_result()))
-    n = len(schedule.u)
-    return {float(al): tuple(done[k * n:(k + 1) * n]) for k, al in enumerate(a)}
+    return a, jobs, inputs
 
 
 def _experiment_task(inputs: dict, job) -> ClosedLoopExperiment:

@@ -17,12 +17,12 @@ import numpy as np
 from flexreshape.analysis import DeviationBound
 from flexreshape.errors import NotStableError
 from flexreshape.ident.excitation import ExcitationSchedule
-from flexreshape.parallel import shared_map
+from flexreshape.parallel import TaskStream, shared_call
 from flexreshape.testbed import EsaTestbed
 from flexreshape.uncertain import UncertainSystem
 
 from .band import epsilon_floor, frf_band_coverage, frf_error_decomposition, true_closed_loops
-from .experiments import PAPER_ALPHAS, closed_loop_experiments
+from .experiments import PAPER_ALPHAS, _experiment_task, experiment_plan
 from .frf import closed_loop_frf, frf_agreement
 from .prediction import band_samples, closed_loop_lft, predicted_closed_loop
 from .release import release_fits, sine_release_experiment
@@ -164,49 +164,90 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
         if on_experiment is not None:
             on_experiment(n)
 
-    all_exps = closed_loop_experiments(testbed, controller, schedule, alphas, seed=seed,
-                                       executor=executor, on_result=count)
+    a_req, exp_jobs, exp_inputs = experiment_plan(testbed, controller, schedule, alphas, seed=seed)
+    a_req = list(dict.fromkeys(float(a) for a in a_req))
+    n_per = len(schedule.u)
+    # The bands' samples are drawn here from one generator, in the order of the alphas and then
+    # G_sys's, before any task runs: what a task computes never depends on when it runs.
+    samples = {a: band_samples(G_exp, epsilon, n_samples, rng) for a in a_req}
+    sys_samples = band_samples(G_sys, epsilon, n_samples, rng) if G_sys is not None and -1.0 in samples else None
+    floors_wanted = isinstance(G_exp, UncertainSystem)
+    stream = TaskStream(executor)
+    run_exp = shared_call(_experiment_task, exp_inputs, executor)
+    for job in exp_jobs:
+        stream.submit(("experiment", job[0], job[1]), run_exp, job)
+    # One queue: the predictions go in as soon as the first experiment gives the FRF grid, the
+    # epsilon floors of an alpha as soon as its experiments and prediction are in; the sine release
+    # and the spectra run here while the workers finish.
+    runs: dict = {}
+    all_exps, frfs, preds, floors = {}, {}, {}, {}
+    p_sys = radius = None
+    f = in_band = run_pred = run_floor = None
+    for key, value in stream.finished():
+        kind, a = key[0], key[1]
+        if kind == "experiment":
+            runs[(a, key[2])] = value
+            count()
+            if all((a, j) in runs for j in range(n_per)):
+                all_exps[a] = tuple(runs[(a, j)] for j in range(n_per))
+                if _finite(all_exps[a]):
+                    frfs[a] = closed_loop_frf(all_exps[a])
+            if f is None and frfs:
+                lo, hi = f_range_hz
+                grid = next(iter(frfs.values())).f_hz
+                f = grid[(grid >= lo) & (grid <= hi)]
+                in_band = (f >= band_range_hz[0]) & (f <= band_range_hz[1])
+                floors_wanted = floors_wanted and bool(np.any(in_band))
+                run_pred = shared_call(_prediction_task, {"plants": {"G_exp": G_exp, "G_sys": G_sys},
+                                                          "controller": controller, "f_hz": f,
+                                                          "epsilon": epsilon}, executor)
+                if floors_wanted:
+                    run_floor = shared_call(_floor_task, {"G_exp": G_exp, "controller": controller,
+                                                          "f_hz": f[in_band], "epsilon": epsilon,
+                                                          "band_range_hz": band_range_hz,
+                                                          "confidence": confidence}, executor)
+                for b in samples:
+                    stream.submit(("prediction", b), run_pred, ("G_exp", b, "sampled", samples[b]))
+                if sys_samples is not None:
+                    stream.submit(("prediction_gsys", -1.0), run_pred, ("G_sys", -1.0, "zoh", sys_samples))
+        elif kind == "prediction":
+            preds[a] = value
+        elif kind == "prediction_gsys":
+            p_sys = value
+        elif kind == "floors":
+            floors[a] = value
+        elif kind == "radius":
+            radius = value
+        if kind in ("experiment", "prediction") and floors_wanted and a in frfs and a in preds \
+                and a not in floors and ("floors", a) not in runs:
+            runs[("floors", a)] = True
+            stream.submit(("floors", a), run_floor, (a, frfs[a], _in_band(preds[a], in_band)))
+        if len(all_exps) == len(a_req) and ("radius",) not in runs:
+            runs[("radius",)] = True
+            stable = [b for b in a_req if b in frfs]
+            if not stable:
+                raise NotStableError(f"the closed loop diverged on the twin at every alpha "
+                                     f"{sorted(all_exps)} (unstable loops; see the robust analysis)")
+            if floors_wanted and out_dir is not None:
+                # the outer band of the detail figure, at the last alpha that ran
+                stream.submit(("radius", stable[-1]), run_floor, (stable[-1], None, None))
+            main_side = _main_side(testbed, controller, schedule, G_exp, {b: all_exps[b] for b in stable},
+                                   release_alphas, seed, release_kwargs, count)
     # A loop that is unstable on the twin diverges (the coil limit caps u, the controller state
     # grows until it overflows): it is reported, not turned into FRFs. On hardware the runtime
     # controller's watchdog would have tripped.
-    unstable = sorted(a for a, e in all_exps.items() if not _finite(e))
-    exps = {a: e for a, e in all_exps.items() if a not in unstable}
-    if not exps:
-        raise NotStableError(f"the closed loop diverged on the twin at every alpha "
-                         f"{sorted(all_exps)} (unstable loops; see the robust analysis)")
-    frfs = {a: closed_loop_frf(e) for a, e in exps.items()}
-    lo, hi = f_range_hz
-    some = next(iter(frfs.values()))
-    f = some.f_hz[(some.f_hz >= lo) & (some.f_hz <= hi)]
-    # the bands' samples drawn here from one generator, in the order of the alphas and then G_sys's;
-    # their frequency responses (most of the cost) are the tasks
-    jobs = [("G_exp", a, "sampled", band_samples(G_exp, epsilon, n_samples, rng)) for a in exps]
-    if G_sys is not None and -1.0 in frfs:
-        jobs.append(("G_sys", -1.0, "zoh", band_samples(G_sys, epsilon, n_samples, rng)))
-    done = shared_map(_prediction_task, range(len(jobs)),
-                      {"plants": {"G_exp": G_exp, "G_sys": G_sys}, "controller": controller, "f_hz": f,
-                       "epsilon": epsilon, "jobs": jobs}, executor)
-    preds = {job[1]: p for job, p in zip(jobs, done, strict=True) if job[0] == "G_exp"}
-    p_sys = done[-1] if jobs and jobs[-1][0] == "G_sys" else None
-    # Output disturbance: an open-loop record with u = 0 (in closed loop the noise phase is S d).
-    n_noise = max([ph.stop - ph.start for ph in schedule.phases if ph.kind == "noise"] + [2**15])
-    y_noise = testbed.noise_record(n_noise, seed=[int(seed), 17]).y
-    count()
-    spectra = {}
-    for a in (-1.0, 0.0, 1.0):
-        if a not in exps:
-            continue
-        m = measured_control_spectrum(exps[a])
-        nps = 2 * (m.f_hz.size - 1)
-        fr, rpsd = reference_psd(exps[a], nperseg=nps)
-        # The noise record gets its own Welch window (at least 7 averages); its density is
-        # interpolated onto the grid of the closed-loop records.
-        fd, dpsd = disturbance_psd(y_noise, testbed.fs)
-        dpsd = np.interp(fr, fd, dpsd)
-        pr = predicted_closed_loop(G_exp, controller, a, fr, n_samples=0)
-        spectra[a] = (m, predicted_control_spectrum(pr, rpsd, dpsd))
-    release = sine_release_experiment(testbed, controller, release_alphas, seed=seed, **(release_kwargs or {}))
-    count(1 + len(release.closed_loop))
+    unstable = sorted(a for a in a_req if a not in frfs)
+    exps = {a: all_exps[a] for a in a_req if a in frfs}
+    preds = {a: preds[a] for a in exps}
+    if -1.0 not in frfs:
+        p_sys = None
+    _, spectra, release = main_side
+    detail = None
+    if radius is not None:
+        a_d = list(exps)[-1]
+        full = np.full((f.size, 2), np.nan)
+        full[in_band] = radius
+        detail = replace(preds[a_d], T_ry_radius=full)
     bad_release = sorted(a for a, r in release.closed_loop.items() if not np.all(np.isfinite(r.y)))
     if bad_release:
         release = replace(release, closed_loop={a: r for a, r in release.closed_loop.items()
@@ -252,26 +293,8 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
             return None
 
     # How large the uncertainty set would at least have to be for its band to hold 95 % of the
-    # measured points (its first entry, at epsilon, is the certified bound on the band metric):
-    # one task per alpha; the last alpha's task also gives the outer band of the detail figure.
-    floors, detail = {}, None
-    in_band = (f >= band_range_hz[0]) & (f <= band_range_hz[1])
-    if np.any(in_band) and isinstance(G_exp, UncertainSystem):
-        order = list(exps)
-        got = shared_map(_floor_task, range(len(order)),
-                         {"G_exp": G_exp, "controller": controller, "f_hz": f[in_band],
-                          "frfs": [frfs[a] for a in order], "alphas": order, "epsilon": epsilon,
-                          "preds": [replace(preds[a], f_hz=f[in_band], T_ry=preds[a].T_ry[in_band],
-                                            T_ry_samples=preds[a].T_ry_samples[:, in_band])
-                                    for a in order],
-                          "detail": len(order) - 1 if out_dir is not None else None,
-                          "band_range_hz": band_range_hz, "confidence": confidence}, executor)
-        floors = {a: g[0] for a, g in zip(order, got, strict=True)}
-        if got[-1][1] is not None:
-            radius = np.full((f.size, 2), np.nan)
-            radius[in_band] = got[-1][1]
-            detail = replace(preds[order[-1]], T_ry_radius=radius)
-    summary["frf_band_epsilon_floor_gexp"] = {str(float(a)): v for a, v in floors.items()}
+    # measured points (its first entry, at epsilon, is the certified bound on the band metric).
+    summary["frf_band_epsilon_floor_gexp"] = {str(float(a)): floors[a] for a in exps if a in floors}
     truth = true_closed_loops(testbed, controller, list(exps), f)
     summary["frf_band_coverage_gexp"] = {
         str(float(a)): [band(frfs[a], preds[a], c) for c in (0, 1)] for a in exps}
@@ -306,21 +329,54 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
     return ValidationRun(exps, frfs, preds, p_sys, spectra, release, (ol_fit, cl_fits), summary, figures)
 
 
-def _floor_task(inputs: dict, k: int):
-    """The epsilon floors of both channels at alpha ``k`` of :func:`run_validation`, and the outer
-    band's radius there when it is the detail figure's alpha (else None)."""
-    G, alpha, pred = inputs["G_exp"], inputs["alphas"][k], inputs["preds"][k]
+def _floor_task(inputs: dict, job):
+    """``job = (alpha, measured FRF, prediction on the band's frequencies)``: the epsilon floors
+    of both channels at that alpha (:func:`run_validation`); with ``(alpha, None, None)``, the
+    outer band's radius at epsilon there (the detail figure's)."""
+    alpha, frf, pred = job
+    G = inputs["G_exp"]
     N = closed_loop_lft(G, inputs["controller"], alpha, inputs["f_hz"])
-    floors = [_or_none(lambda c=c: epsilon_floor(inputs["frfs"][k], pred, N, G.blk, channel=c,
-                                                 f_range_hz=inputs["band_range_hz"],
-                                                 confidence=inputs["confidence"]))
-              for c in (0, 1)]
-    radius = DeviationBound(N, G.blk).radius(inputs["epsilon"])[:, 0, :] if inputs["detail"] == k else None
-    return floors, radius
+    if frf is None:
+        return DeviationBound(N, G.blk).radius(inputs["epsilon"])[:, 0, :]
+    return [_or_none(lambda c=c: epsilon_floor(frf, pred, N, G.blk, channel=c,
+                                               f_range_hz=inputs["band_range_hz"],
+                                               confidence=inputs["confidence"]))
+            for c in (0, 1)]
 
 
-def _prediction_task(inputs: dict, k: int):
-    """Prediction ``k`` of :func:`run_validation` (plant, alpha, plant response, band samples)."""
-    plant, alpha, mode, samples = inputs["jobs"][k]
+def _in_band(pred, keep):
+    """The prediction on the frequencies ``keep`` (a mask of its grid)."""
+    return replace(pred, f_hz=pred.f_hz[keep], T_ry=pred.T_ry[keep], T_ry_samples=pred.T_ry_samples[:, keep])
+
+
+def _main_side(testbed, controller, schedule, G_exp, exps, release_alphas, seed, release_kwargs, count):
+    """What :func:`run_validation` computes here while the workers run the floors: the noise
+    record, the control spectra at alpha -1, 0, 1 and the sine release. Returns
+    ``(y_noise, spectra, release)``."""
+    # Output disturbance: an open-loop record with u = 0 (in closed loop the noise phase is S d).
+    n_noise = max([ph.stop - ph.start for ph in schedule.phases if ph.kind == "noise"] + [2**15])
+    y_noise = testbed.noise_record(n_noise, seed=[int(seed), 17]).y
+    count()
+    spectra = {}
+    for a in (-1.0, 0.0, 1.0):
+        if a not in exps:
+            continue
+        m = measured_control_spectrum(exps[a])
+        nps = 2 * (m.f_hz.size - 1)
+        fr, rpsd = reference_psd(exps[a], nperseg=nps)
+        # The noise record gets its own Welch window (at least 7 averages); its density is
+        # interpolated onto the grid of the closed-loop records.
+        fd, dpsd = disturbance_psd(y_noise, testbed.fs)
+        dpsd = np.interp(fr, fd, dpsd)
+        pr = predicted_closed_loop(G_exp, controller, a, fr, n_samples=0)
+        spectra[a] = (m, predicted_control_spectrum(pr, rpsd, dpsd))
+    release = sine_release_experiment(testbed, controller, release_alphas, seed=seed, **(release_kwargs or {}))
+    count(1 + len(release.closed_loop))
+    return y_noise, spectra, release
+
+
+def _prediction_task(inputs: dict, job):
+    """One prediction of :func:`run_validation`: ``job = (plant, alpha, plant response, band samples)``."""
+    plant, alpha, mode, samples = job
     return predicted_closed_loop(inputs["plants"][plant], inputs["controller"], alpha, inputs["f_hz"],
                                  epsilon=inputs["epsilon"], plant_response=mode, samples=samples)
