@@ -239,3 +239,30 @@ def test_task_stream_starts_a_queued_task_of_higher_priority_first(pool):
     low = sorted(v for k, v in got.items() if k != "high")
     # the three first low tasks were already handed over; the high one goes before the other six
     assert got["high"] < low[3]
+
+
+def _has_module(name):
+    import sys
+
+    return name in sys.modules
+
+
+def test_keep_pool_shares_one_pool_between_local_pool_blocks_and_replaces_it_after_a_failure(monkeypatch):
+    from flexreshape.parallel import keep_pool
+
+    monkeypatch.setenv(WORKERS_ENV, "2")
+    with keep_pool(preload=("flexreshape.validation.band",)):
+        with local_pool() as a:
+            # the preloaded module is there before any task of this block asked for it
+            assert all(map_tasks(_has_module, ["flexreshape.validation.band"] * 2, a))
+        with local_pool() as b:
+            assert b is a
+        with pytest.raises(ZeroDivisionError), local_pool() as c:
+            assert c is a
+            map_tasks(_divide_by_zero, [1], c)
+        with local_pool() as d:
+            assert d is not a
+            assert map_tasks(operator.neg, [1, 2], d) == [-1, -2]
+    monkeypatch.setenv(WORKERS_ENV, "1")
+    with keep_pool(preload=("flexreshape.validation.band",)), local_pool() as e:
+        assert e is None

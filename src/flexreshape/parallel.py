@@ -498,6 +498,13 @@ def local_pool(n_workers=None):
         ex.shutdown(wait=True, cancel_futures=True)
 
 
+def _import_modules(names):
+    import importlib
+
+    for name in names:
+        importlib.import_module(name)
+
+
 def _spawn_pool(n):
     import concurrent.futures as cf
     import multiprocessing
@@ -510,13 +517,19 @@ _KEPT: list = []
 
 
 @contextmanager
-def keep_pool():
+def keep_pool(preload=()):
     """Within this block, :func:`local_pool` calls with the default number of workers share one
-    process pool, started at the first of them and shut down at the end of the block (the
-    stages of one ``reproduce`` run: the workers start and import once). A block of
-    ``local_pool`` that ends with an exception shuts the pool down (cancelling its queued tasks)
-    and the next one starts a new pool. Nothing changes with a scheduler (``FLEXRESHAPE_SCHEDULER``),
-    with one worker, or for an explicit ``n_workers`` other than the default.
+    process pool, shut down at the end of the block (the stages of one ``reproduce`` run: the
+    workers start and import once). A block of ``local_pool`` that ends with an exception shuts
+    the pool down (cancelling its queued tasks) and the next one starts a new pool. Nothing
+    changes with a scheduler (``FLEXRESHAPE_SCHEDULER``), with one worker, or for an explicit
+    ``n_workers`` other than the default.
+
+    Parameters
+    ----------
+    preload : sequence of str
+        Modules the workers import at once, in the background (while the first steps of the run
+        need no pool); without it the pool starts at the first ``local_pool``.
 
     Raises
     ------
@@ -524,6 +537,10 @@ def keep_pool():
         If ``FLEXRESHAPE_WORKERS`` is invalid.
     """
     slot = [usable_cores(), None]
+    if preload and slot[0] > 1 and not os.environ.get(SCHEDULER_ENV, "").strip():
+        slot[1] = _spawn_pool(slot[0])
+        for _ in range(slot[0]):
+            slot[1].submit(_import_modules, tuple(preload))
     _KEPT.append(slot)
     try:
         yield

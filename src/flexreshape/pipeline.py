@@ -982,14 +982,16 @@ def _run_interruptible(ctx: Context, stages: list, shown: list, *, require_input
 
 
 def run_pipeline(out, stages: list[Stage], config: dict, *, force=False, log=None, debug=False,
-                 report_stages=None, on_progress=None) -> dict:
+                 report_stages=None, on_progress=None, preload=()) -> dict:
     """Run ``stages`` with one ``config`` on the run directory ``out``; write summary.json and
     report.html (at the start, before each stage that runs and at the end, so that a killed run
     leaves an honest summary).
 
     A directory last run with other settings takes this run's: its results made with the old
     settings are stale (listed with the reason, never shown as current) until recomputed.
-    ``on_progress``: see :attr:`Context.on_progress`.
+    ``on_progress``: see :attr:`Context.on_progress`. The stages' process pools are one pool
+    (:func:`~flexreshape.parallel.keep_pool`); when a stage is to run, its workers start at once
+    and import the modules ``preload`` while the first stages run.
     """
     ctx = Context(Path(out), dict(config), force=force, debug=debug, on_progress=on_progress)
     if log is not None:
@@ -1014,7 +1016,8 @@ def run_pipeline(out, stages: list[Stage], config: dict, *, force=False, log=Non
         evaluate(ctx.out, order, configs, ctx.codes, ctx.states)
         _write_outputs(ctx, shown)
         # the stages' process pools are one pool: its workers start and import once per run
-        with keep_pool():
+        todo = any(not ctx.states[st.name].valid for st in stages) or force
+        with keep_pool(preload if todo else ()):
             _run_interruptible(ctx, stages, shown, require_inputs=True)
         return _write_outputs(ctx, shown)
 

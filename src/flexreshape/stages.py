@@ -599,6 +599,10 @@ def validate_stage(ctx: Context) -> dict:
     return {"summary": dict(res.summary), "artifacts": [str(p) for p in res.figures]}
 
 
+# what the pool tasks of the design, analyze and validate stages import
+_TASK_MODULES = ("flexreshape.design.problem", "flexreshape.design.robustness", "flexreshape.validation.run")
+
+
 def default_stages() -> list[Stage]:
     return [
         Stage("twin", _twin, (), 4, "digital twin: FEM assembly, modes, truth plant"),
@@ -625,7 +629,8 @@ def reproduce(out, *, quick=False, force=False, seed=0, log=None, debug=False, c
     stages = default_stages()
     say = log if log is not None else logger.info
     cfg = default_config(quick=quick, seed=seed) if config is None else dict(config)
-    summary = run_pipeline(out, stages, cfg, force=force, log=say, debug=debug, on_progress=on_progress)
+    summary = run_pipeline(out, stages, cfg, force=force, log=say, debug=debug, on_progress=on_progress,
+                           preload=_TASK_MODULES)
     missing = [s.name for s in stages if summary["stages"].get(s.name) == "missing"]
     if missing:
         say("stages without a result: " + ", ".join(missing))
