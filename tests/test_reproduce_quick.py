@@ -21,6 +21,7 @@ import pytest
 
 from flexreshape import stages
 from flexreshape.design.robustness import design_closed_loop
+from flexreshape.parallel import WORKERS_ENV
 from flexreshape.pipeline import Context, default_config
 from flexreshape.runtime import TustinExactController, load_controller_json
 from flexreshape.stages import reproduce
@@ -53,7 +54,11 @@ def _numbers(x):
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("quick")
-    reproduce(out, quick=True, log=lambda msg: None)
+    # in the test run both cores are busy with test workers: the run's own pool and level-set
+    # worker would only compete with them (the pool paths have their own tests)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(WORKERS_ENV, "1")
+        reproduce(out, quick=True, log=lambda msg: None)
     return out
 
 

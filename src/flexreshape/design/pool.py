@@ -18,20 +18,17 @@ are the same, bit for bit, with any executor (``tests/design/test_pool.py``).
 from __future__ import annotations
 
 import copy
-import os
 
-from flexreshape.parallel import shared_chain, shared_map
+from flexreshape.parallel import shared_chain, shared_map, usable_cores
 
 __all__ = ["default_workers", "for_tasks", "shared_chain", "shared_map"]
 
 
 def default_workers() -> int:
-    """Processes of hinfstruct's level-set tests in the design (its ``workers``): the cores this
-    process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
+    """Processes of hinfstruct's level-set tests in the design (its ``workers``):
+    :func:`~flexreshape.parallel.usable_cores` (``FLEXRESHAPE_WORKERS``, else the cores this
+    process may run on), as for the stage's pool."""
+    return usable_cores()
 
 
 def for_tasks(problem):
