@@ -179,8 +179,8 @@ def _same(a, b):
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_level_set_worker_gives_the_serial_certified_max_bit_for_bit(seed):
-    # loops of nearly equal norms (the level moves after the first loop, so loops that fail the
-    # starting test are tested again at the raised level) and warm starts off the peaks
+    # loops of nearly equal norms (the level moves after the first loop, in either half) and
+    # warm starts off the peaks: the worker's tests at a stale level must be made again here
     from flexreshape.synthesis.certified import LevelSetWorker
 
     rng = np.random.default_rng(seed)

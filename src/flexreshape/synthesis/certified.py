@@ -106,13 +106,14 @@ def crossing_frequencies(Acl, Bcl, Ccl, Dcl, gamma: float, rtol: float = 1e-6):
 class LevelSetWorker:
     """A forked process that runs :func:`crossing_frequencies` for :func:`certified_max`.
 
-    ``certified_max`` first runs the level-set iteration of the loop with the largest lower bound,
-    then tests every other loop at the starting level (and iterates on those that fail it). The
-    starting tests do not depend on the first loop's iteration, so the worker makes them from the
-    far end of the order while ``certified_max`` iterates on the first loop and then goes on from
+    ``certified_max`` tests the loops one after the other, in decreasing order of their lower
+    bounds, at the running maximum ``L``. With a worker, the loops after the first are handed to
+    this process as well, which tests them from the other end of the order at the level it was
+    last told (``certified_max`` tells it every new ``L``), while ``certified_max`` goes on from
     the front; they meet in the middle. A result is used only for the very test the serial order
-    makes (same loop, same level, bit for bit), so the outcome is the serial one; a test the worker
-    has not reached is made here. Use it as a context manager (or call :meth:`close`).
+    makes (same loop, same level, bit for bit), so the outcome is the serial one; a test at a
+    level that has moved meanwhile, or that the worker has not reached, is made here. Use it as a
+    context manager (or call :meth:`close`).
     """
 
     def __init__(self):
@@ -129,6 +130,11 @@ class LevelSetWorker:
         self.finish()
         self._conn.send((list(keys), list(loops), float(gamma), float(rtol)))
         self._busy = True
+
+    def level(self, gamma: float) -> None:
+        """Test the loops not yet reached at ``gamma`` from now on."""
+        if self._busy:
+            self._conn.send(float(gamma))
 
     def take(self, key, gamma: float):
         """``(True, crossings)`` if the worker has tested ``key`` at exactly ``gamma``, else
@@ -188,10 +194,14 @@ def _serve_crossings(conn) -> None:
             keys, loops, gamma, rtol = job
             stopped = False
             for key, loop in zip(keys, loops, strict=True):
-                if conn.poll():
-                    stopped = conn.recv() == "stop"
-                    if stopped:
+                while conn.poll():
+                    msg = conn.recv()
+                    if msg == "stop":
+                        stopped = True
                         break
+                    gamma = msg
+                if stopped:
+                    break
                 conn.send((key, gamma, crossing_frequencies(*loop, gamma, rtol)))
             while not stopped:
                 stopped = conn.recv() == "stop"
@@ -254,28 +264,24 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
     if L >= bound:
         return result(True)
     order = [int(i) for i in np.argsort(-lower)]
-    # Every loop after the first is tested first at the starting level: a loop certified below it
-    # is certified below every later (higher) level, and the test does not depend on how the first
-    # loops raised the level, so the worker can make it from the far end of the order meanwhile.
-    level0 = L * (1.0 + 2.0 * tol)
     if worker is not None and m > 2:
-        worker.start(order[:0:-1], [loops[j] for j in order[:0:-1]], level0, rtol)
+        # the loops after the first, from the far end; the worker hears of every new level
+        worker.start(order[:0:-1], [loops[j] for j in order[:0:-1]], L * (1.0 + 2.0 * tol), rtol)
 
-    def first_test(i):
+    def crossings(i, level):
         if worker is not None:
-            done, cr = worker.take(i, level0)
+            done, cr = worker.take(i, level)
             if done:
                 return cr
-        return crossing_frequencies(*loops[i], level0, rtol)
+        return crossing_frequencies(*loops[i], level, rtol)
 
-    for pos, i in enumerate(order):
-        # the test already made at this level (the starting one), if any
-        tested, cr = (level0, first_test(i)) if pos > 0 else (None, None)
+    def raised():
+        if worker is not None:
+            worker.level(L * (1.0 + 2.0 * tol))
+
+    for i in order:
         for _ in range(max_iter):
-            level = L * (1.0 + 2.0 * tol)
-            if tested != level:
-                cr = crossing_frequencies(*loops[i], level, rtol)
-            tested = None
+            cr = crossings(i, L * (1.0 + 2.0 * tol))
             if cr is not None and cr.size == 0:
                 break                               # certified: ||T_i|| < (1 + 2 tol) L
             best = (-np.inf, np.nan)
@@ -295,11 +301,13 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
                     lower[i], freqs[i] = best
                 if best[0] > L:
                     L, imax = best[0], i
+                    raised()
                 break
             lower[i], freqs[i] = best
             L, imax = best[0], i
             if L >= bound:
                 return result(True)
+            raised()
         else:
             g, w = fallback(*loops[i], tol)
             fallbacks += 1
@@ -307,6 +315,7 @@ def certified_max(loops, warm, tol: float = 1e-7, bound: float = np.inf, *,
                 lower[i], freqs[i] = float(g), float(w)
             if g > L:
                 L, imax = float(g), i
+                raised()
         if L >= bound:
             return result(True)
     return result(False)
