@@ -8,3 +8,9 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
+
+
+def pytest_collection_modifyitems(config, items):
+    # The quick reproduce (one xdist group, minutes of one worker) goes first: the other worker
+    # runs the rest meanwhile instead of waiting for it at the end of the run.
+    items.sort(key=lambda item: 0 if item.module.__name__.endswith("test_reproduce_quick") else 1)
