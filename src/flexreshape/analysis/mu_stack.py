@@ -23,8 +23,10 @@ import numpy as np
 
 __all__ = ["StackUpperSolver"]
 
-# Coarse-to-fine order: spacing of the cold-started matrices (a power of two).
-_COARSE = 16
+# Coarse-to-fine order: spacing of the cold-started matrices (a power of two). Measured on the
+# 1000-point benchmark stack (with the bump treatment below): 94 evaluations per point at 16, 88 at
+# 32, 87 at 64, with bounds within 0.1 % of each other at every point.
+_COARSE = 32
 # Cold start of the coarse matrices: the full smoothing continuation of mu_upper, with stages stopped
 # once _COLD_WINDOW iterations gain less than _COLD_STALL (relative).
 _TAUS = (3e-2, 1e-2, 3e-3, 1e-3)
@@ -44,8 +46,13 @@ _WARM_STAGES = ((1e-3, 1.0, 1e-4, 5),)
 # where it is this much better, then one warm stage runs from it.
 _EXCHANGE_GAIN = 1e-4
 _EXCHANGE_PASSES = 10
-# Local bumps of the bound over frequency get a cold start (see StackUpperSolver._settle).
-_BUMP = 5e-4
+# Local bumps of the bound over frequency get a cold start (see StackUpperSolver._settle), with the
+# warm stage's looser stall test; where that start beats the warm one by more than _POLISH_GAIN
+# (relative, on lambda_max), a last stage with the cold stall test finishes it.
+_BUMP = 1e-3
+_BUMP_STAGES = tuple((tau, frac, 1e-4, 5) for tau, frac in zip(_TAUS, _STAGE_ITERS, strict=True))
+_POLISH_GAIN = 1e-3
+_POLISH_STAGES = ((_TAUS[-1], _STAGE_ITERS[-1], _COLD_STALL, _COLD_WINDOW),)
 _BUMP_ROUNDS = 3
 _NEGLIGIBLE = 1e-9
 # Weights below this in the smoothed top eigenspace are left out of the gradient.
@@ -261,9 +268,12 @@ class StackUpperSolver:
 
         A warm start can stall above the optimum where the scalings change fast; along frequency
         that shows as a bound above the geometric mean of its neighbours' by more than _BUMP (true
-        peaks of mu do too, and get the cold start as well). Measured on the benchmark stack: 62
-        such points, holding 15 of the 16 that ended more than 0.2 % above the sequential sweep's
-        bound. A cold start that improves a point then reaches its neighbours by the exchanges.
+        peaks of mu do too, and get the cold start as well). Measured on the benchmark stack: of
+        the 249 points that are bumps at 5e-4, the cold start lowers 37 by more than 0.1 % (up to
+        1.1 %), and 36 of those are bumps at 1e-3 as well. The cold start runs with the warm stage's
+        stall test (41 instead of 65 evaluations per point of the stack) and is finished with the
+        cold one only where it wins. A cold start that improves a point then reaches its neighbours
+        by the exchanges.
         """
         nf = M.shape[0]
         cold = np.zeros(nf, dtype=bool)
@@ -278,7 +288,12 @@ class StackUpperSolver:
             if rows.size:
                 cold[rows] = True
                 Xc, _ = self.S.osborne_stack(M[rows])
-                lc, Xc, Hc = self.minimise(M[rows], Xc, None, _COLD_STAGES, maxiter, stop[rows])
+                lc, Xc, Hc = self.minimise(M[rows], Xc, None, _BUMP_STAGES, maxiter, stop[rows])
+                won = np.flatnonzero(lc < (1.0 - _POLISH_GAIN) * lam[rows])
+                if won.size:
+                    lc[won], Xc[won], Hc[won] = self.minimise(
+                        M[rows[won]], Xc[won], Hc[won], _POLISH_STAGES, maxiter, stop[rows[won]]
+                    )
                 better = lc < lam[rows]
                 sel = rows[better]
                 lam[sel], X[sel], H[sel] = lc[better], Xc[better], Hc[better]
