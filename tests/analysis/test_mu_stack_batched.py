@@ -56,9 +56,11 @@ def test_stack_bounds_contain_the_exact_mu_of_two_real_scalars():
 
 
 def test_stack_bounds_contain_a_box_brute_force_over_three_real_scalars():
+    # A small imaginary part: Q M has real eigenvalues and mu > 0 (for a generic complex M, mu over
+    # three real scalars is often 0, and the check below would hold trivially).
     rng = np.random.default_rng(5)
-    base, tilt = cmat(rng, 3), cmat(rng, 3)
-    M = np.stack([base + t * tilt for t in np.linspace(0.0, 0.3, 6)])
+    A, B, tilt = rng.standard_normal((3, 3)), rng.standard_normal((3, 3)), cmat(rng, 3)
+    M = np.stack([A + 0.2j * B + t * tilt for t in np.linspace(0.0, 0.3, 6)])
     blk = [[-1, 0], [-1, 0], [-1, 0]]
     r = mu_bounds(M, blk)
     for k in range(M.shape[0]):
@@ -71,6 +73,7 @@ def test_stack_bounds_contain_a_box_brute_force_over_three_real_scalars():
             if mu_rest > 0:
                 best = min(best, max(abs(d1), 1 / mu_rest))
         mu_grid = 1 / best  # attained by an explicit perturbation: mu >= mu_grid
+        assert mu_grid > 0
         assert r.upper[k] >= mu_grid * (1 - 1e-9)
         assert r.lower[k] >= 0.98 * mu_grid
 
