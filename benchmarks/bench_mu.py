@@ -13,16 +13,24 @@
    Reported against one full-accuracy ``mu_bounds`` call on the same structure (same run).
 
 3. ``mu_bounds`` on a stack: the family of 1 on N_STACK = 1000 log-spaced frequencies
-   (1 .. 2000 rad/s), time and median gap upper / lower - 1, with the BLAS threading the environment
-   gives (``OPENBLAS_NUM_THREADS`` unset) and with ``OPENBLAS_NUM_THREADS=1``; against the previous
-   code (the sequential sweep; ``git archive`` of FLEXRESHAPE_BENCH_OLD_REF, default 42b111c, on
-   sys.path of a subprocess) on the same stack in the same run: the time ratio and the new / old
-   upper and lower bounds per point, and both at the point of the LMI reference below.
+   (1 .. 2000 rad/s), time, D-G objective evaluations per point and median gap upper / lower - 1,
+   with the BLAS threading the environment gives (``OPENBLAS_NUM_THREADS`` unset) and with
+   ``OPENBLAS_NUM_THREADS=1``; against the previous code (``git archive`` of
+   FLEXRESHAPE_BENCH_OLD_REF, default c152aea, the batched stack code before the cheaper bump cold
+   starts; 42b111c is the sequential sweep, on sys.path of a subprocess) on the same stack in the
+   same run: the time ratio and the new / old upper and lower bounds per point, and both at the
+   point of the LMI reference below.
+
+4. The stack's lower bounds against an independent maximisation (``lower`` part, not in the default
+   parts): the sigma_min continuation of tests/analysis/smin_reference.py (maximise beta with
+   sigma_min(beta I - Q M) = 0 over the admissible Q, L-BFGS-B at fixed beta), from the returned
+   perturbation and from N_REF_RANDOM random ones at every REF_EVERY-th point, and from N_REF_410
+   random ones at point 410: the median gap with the best lower bound of both, and the maxima reached.
 
 Timings depend on the machine load (shared 2-core machine): the load average is printed.
 Usage: ``python -m benchmarks mu`` (FLEXRESHAPE_BENCH_LMI_POINTS = number of LMI frequencies, 1 default;
 set 0 to skip the LMI path, which takes several minutes per frequency; FLEXRESHAPE_BENCH_MU_PARTS =
-comma-separated parts to run, "sweep,loops,stack" default).
+comma-separated parts to run, "sweep,loops,stack" default; "lower" for 4).
 """
 
 import json
@@ -42,11 +50,12 @@ from flexreshape.uncertain import UncertainSystem
 BLK = [[-2, 0]] * 14 + [[1, 0]] * 4
 N_FREQ = 1000
 N_STACK = 1000
-OLD_REF = os.environ.get("FLEXRESHAPE_BENCH_OLD_REF", "42b111c")
+OLD_REF = os.environ.get("FLEXRESHAPE_BENCH_OLD_REF", "c152aea")
 # Point 410 of the stack (22.6 rad/s): D-G LMI optimum 7.27619 (cvxpy/Clarabel, bisection to 1e-5,
 # tests/analysis/lmi_reference.py; about 9 minutes per point here, so not rerun by default).
 LMI_POINT, LMI_VALUE = 410, 7.27619
 ROOT = Path(__file__).resolve().parents[1]
+REF_EVERY, N_REF_RANDOM, N_REF_410 = 20, 2, 20
 
 
 def paper_like_system(seed=3, n_modes=8, zeta=0.01):
@@ -162,18 +171,31 @@ _STACK_CHILD = r"""
 import json, sys, time
 import numpy as np
 from flexreshape.analysis import mu_bounds
+try:  # count the matrices evaluated by the batched D-G objective (absent in the sequential sweep)
+    from flexreshape.analysis.mu_stack import StackUpperSolver
+    count = [0]
+    objective = StackUpperSolver.objective
+    def counted(self, M, X, tau, scale):
+        count[0] += X.shape[0]
+        return objective(self, M, X, tau, scale)
+    StackUpperSolver.objective = counted
+except ImportError:
+    count = [-1]
 S = np.load(sys.argv[1])
 blk = json.loads(sys.argv[2])
 t0 = time.perf_counter()
 r = mu_bounds(S, blk)
 t = time.perf_counter() - t0
 np.save(sys.argv[3], np.array([r.upper, r.lower]))
-print(json.dumps(dict(t=t)))
+print(json.dumps(dict(t=t, evals=count[0] / S.shape[0])))
 """
 
 
 def _stack_run(S, src, openblas_one, workdir, tag):
-    """mu_bounds(S, BLK) in a subprocess with the package at ``src``; (time, upper, lower)."""
+    """mu_bounds(S, BLK) in a subprocess with the package at ``src``.
+
+    Returns (time, upper, lower, evaluations of the D-G objective per point; -1 if not counted).
+    """
     env = {
         k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
     }
@@ -189,9 +211,9 @@ def _stack_run(S, src, openblas_one, workdir, tag):
         text=True,
         check=True,
     )
-    t = json.loads(out.stdout.strip().splitlines()[-1])["t"]
+    rec = json.loads(out.stdout.strip().splitlines()[-1])
     up, lo = np.load(f_out)
-    return t, up, lo
+    return rec["t"], up, lo, rec["evals"]
 
 
 def _median_gap(up, lo):
@@ -212,17 +234,21 @@ def stack_bounds():
             ["git", "-C", str(ROOT), "archive", OLD_REF, "src"], capture_output=True, check=True
         ).stdout
         subprocess.run(["tar", "-x", "-C", str(old_src)], input=archive, check=True)
-        t_old, up_old, lo_old = _stack_run(S, old_src / "src", False, tmp, "old")
-        t_new, up, lo = _stack_run(S, new_src, False, tmp, "new")
-        t_one, up1, lo1 = _stack_run(S, new_src, True, tmp, "new1")
+        t_old, up_old, lo_old, ev_old = _stack_run(S, old_src / "src", False, tmp, "old")
+        t_new, up, lo, ev = _stack_run(S, new_src, False, tmp, "new")
+        t_one, up1, lo1, _ = _stack_run(S, new_src, True, tmp, "new1")
     g_old, _ = _median_gap(up_old, lo_old)
     g, n_lo = _median_gap(up, lo)
     g1, _ = _median_gap(up1, lo1)
     print(f"stack of {N_STACK} frequencies, 32x32 paper structure (threading unset unless stated):")
-    print(f"  code at {OLD_REF}: {t_old:.1f} s, median gap {100 * g_old:.2f} %")
     print(
-        f"  this code: {t_new:.1f} s (target <= 10 s), median gap {100 * g:.2f} % (target <= 2 %; "
-        f"{n_lo} points with a lower bound); old / new time = {t_old / t_new:.2f}x"
+        f"  code at {OLD_REF}: {t_old:.1f} s, {ev_old:.1f} D-G evaluations per point, median gap "
+        f"{100 * g_old:.2f} %"
+    )
+    print(
+        f"  this code: {t_new:.1f} s (target <= 10 s), {ev:.1f} D-G evaluations per point, median "
+        f"gap {100 * g:.2f} % (target <= 2 %; {n_lo} points with a lower bound); old / new time = "
+        f"{t_old / t_new:.2f}x"
     )
     print(
         f"  this code, OPENBLAS_NUM_THREADS=1: {t_one:.1f} s, median gap {100 * g1:.2f} %; "
@@ -232,8 +258,8 @@ def stack_bounds():
     q = [0.0, 0.5, 1.0]
     print(
         f"  new / old upper bound per point: min, median, max = "
-        f"{', '.join(f'{v:.4f}' for v in np.quantile(ru, q))}; lower: "
-        f"{', '.join(f'{v:.4f}' for v in np.nanquantile(rl, q))}"
+        f"{', '.join(f'{v:.5f}' for v in np.quantile(ru, q))}; lower: "
+        f"{', '.join(f'{v:.5f}' for v in np.nanquantile(rl, q))}"
     )
     k = int(np.argmax(up))
     print(
@@ -256,6 +282,49 @@ def stack_bounds():
     )
 
 
+def stack_lower_reference():
+    """The stack's lower bounds against the sigma_min continuation (independent of the package)."""
+    sys.path.insert(0, str(ROOT / "tests" / "analysis"))
+    from smin_reference import channels, smin_lower
+
+    usys = paper_like_system()
+    omega = np.logspace(0, np.log10(2000.0), N_STACK)
+    S = np.asarray(usys.lft_response(omega))[:, :32, :32]
+    r = mu_bounds(S, BLK)
+    chan, nq, _ = channels(BLK)
+    first = np.array([np.flatnonzero(chan == i)[0] for i in range(chan.max() + 1)])
+
+    def params(k):
+        d = np.diag(r.delta[k]) * r.lower[k]
+        return np.concatenate([d[first[:nq]].real, np.angle(d[first[nq:]])])
+
+    t0 = time.perf_counter()
+    ks = np.arange(0, N_STACK, REF_EVERY)
+    best = np.array(r.lower, dtype=float)
+    for k in ks:
+        b0 = 0.97 * r.lower[k] if r.lower[k] > 0 else 0.5 * r.upper[k]
+        starts = [params(k)] if r.lower[k] > 0 else []
+        beta, _, _ = smin_lower(S[k], BLK, b0, n_starts=N_REF_RANDOM, seed=int(k), starts=starts)
+        best[k] = max(best[k], beta)
+    gap, gap_ref = r.upper[ks] / r.lower[ks] - 1.0, r.upper[ks] / best[ks] - 1.0
+    gain = best[ks] / r.lower[ks] - 1.0
+    print(
+        f"lower bounds against the sigma_min continuation at every {REF_EVERY}th point "
+        f"({ks.size} points, from the returned perturbation and {N_REF_RANDOM} random starts, "
+        f"{time.perf_counter() - t0:.0f} s): median gap {100 * np.median(gap):.2f} % -> "
+        f"{100 * np.median(gap_ref):.2f} % with the best of both; lower raised by median "
+        f"{100 * np.median(gain):.3f} %, max {100 * np.max(gain):.2f} % (at "
+        f"{omega[ks[np.argmax(gain)]]:.1f} rad/s)"
+    )
+    p = LMI_POINT
+    beta, _, reached = smin_lower(S[p], BLK, 0.99 * r.lower[p], n_starts=N_REF_410, seed=1)
+    print(
+        f"  point {p}: {len(reached)} of {N_REF_410} random starts reach {0.99 * r.lower[p]:.4f}; "
+        f"their maxima {min(reached):.5f} .. {max(reached):.5f}; the stack's lower bound "
+        f"{r.lower[p]:.5f}; LMI / best - 1 = {100 * (LMI_VALUE / max(beta, r.lower[p]) - 1):.2f} %"
+    )
+
+
 def main():
     parts = os.environ.get("FLEXRESHAPE_BENCH_MU_PARTS", "sweep,loops,stack").split(",")
     print(f"load average at start: {os.getloadavg()[0]:.1f} (2 cores)")
@@ -265,6 +334,8 @@ def main():
             pipeline_size_loops(t_full)
     if "stack" in parts:
         stack_bounds()
+    if "lower" in parts:
+        stack_lower_reference()
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
 
 

@@ -526,10 +526,10 @@ def mu_bounds(M, blk, *, seed=0, maxiter=400, level=None, executor=None, chunk_s
 
     A stack is solved a chunk at a time, every chunk at once (:mod:`flexreshape.analysis.mu_stack`):
     the same D-G objective evaluated for all its not-yet-converged matrices in one batched call,
-    with one BFGS state per matrix. Warm starts run coarse to fine along frequency (every 16th
+    with one BFGS state per matrix. Warm starts run coarse to fine along frequency (every 32nd
     matrix cold; the matrices between solved ones start from their neighbours' scalings or their
     interpolation, with one smoothing stage), then matrices whose bound is a local bump or dip over
-    frequency get the cold start as well, and neighbours' better scalings are handed on. The lower
+    frequency get a cold start as well, and neighbours' better scalings are handed on. The lower
     bound, for structures of scalar blocks (:mod:`flexreshape.analysis.mu_stack_lower`): power
     iteration from the top singular pair and from the D-G worst direction and the real-eigenvalue
     search, batched over the chunk, then neighbour passes that restart the search from a
