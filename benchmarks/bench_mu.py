@@ -16,8 +16,8 @@
    (1 .. 2000 rad/s), time, D-G objective evaluations per point and median gap upper / lower - 1,
    with the BLAS threading the environment gives (``OPENBLAS_NUM_THREADS`` unset) and with
    ``OPENBLAS_NUM_THREADS=1``; against the previous code (``git archive`` of
-   FLEXRESHAPE_BENCH_OLD_REF, default c152aea, the batched stack code before the cheaper bump cold
-   starts; 42b111c is the sequential sweep, on sys.path of a subprocess) on the same stack in the
+   FLEXRESHAPE_BENCH_OLD_REF on sys.path of a subprocess; default c152aea, the batched stack code
+   before the cheaper bump cold starts; 42b111c is the sequential sweep) on the same stack in the
    same run: the time ratio and the new / old upper and lower bounds per point, and both at the
    point of the LMI reference below.
 
