@@ -358,3 +358,29 @@ def test_performance_sweep_and_sensitivity_in_a_process_pool_equal_the_serial_on
     w = [loops["omega"][len(loops["omega"]) // 2]]
     a, b = margin_sensitivity(loops["M"][1], w), margin_sensitivity(loops["M"][1], w, executor=pool)
     assert a.percent == b.percent and a.mu_widened == b.mu_widened and a.mu_peak == b.mu_peak
+
+
+def test_analyze_design_in_one_queue_of_a_process_pool_equals_the_serial_analysis(loops, pool):
+    # the stability and worst-case tasks share one queue (worst-case gains start when their
+    # alpha's combined mu is in); an epsilon beyond 1 / mu_lower takes the unbounded branch
+    import dataclasses
+
+    eps = 50.0
+    kw = dict(alphas=ALPHAS[1:], omega=loops["omega"][::4], epsilons=(0.5, eps), wc_alphas=(0.0,),
+              subset_alphas=(0.0,))
+    ref = analyze_design(loops["G_exp"], loops["H"], loops["W"], loops["K"], **kw)
+    got = analyze_design(loops["G_exp"], loops["H"], loops["W"], loops["K"], executor=pool, **kw)
+    assert ref.performance.keys() == got.performance.keys()
+    for key in ref.stability:
+        for f in dataclasses.fields(ref.stability[key]):
+            _same(getattr(ref.stability[key], f.name), getattr(got.stability[key], f.name))
+    for key in ref.performance:
+        for f in dataclasses.fields(ref.performance[key]):
+            _same(getattr(ref.performance[key], f.name), getattr(got.performance[key], f.name))
+    _same(ref.summary, got.summary)
+    # the stream decides boundedness as performance_sweep does from the same lower bounds
+    comb = got.stability["combined"]
+    k = int(np.flatnonzero(np.isclose(comb.alphas, 0.0))[0])
+    assert eps * comb.peak_lower[k] >= 1.0
+    assert np.all(np.isinf(got.performance[("p", eps)].peak_upper))
+    assert np.all(np.isfinite(got.performance[("p", 0.5)].peak_upper))
