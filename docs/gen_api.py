@@ -35,6 +35,7 @@ MODULES = [
     "flexreshape.runtime",
     "flexreshape.validation",
     "flexreshape.figure_files",
+    "flexreshape.parallel",
     "flexreshape.errors",
 ]
 
@@ -87,6 +88,8 @@ CONSTANTS = {
     "ESA_PLATE": "Path of the ESA plate's design recipe (package data), the default of `load_recipe`.",
     "SCHEMA": "Table -> key -> check of every key a file of this kind must hold.",
     "FAULT_CODES": "Fault name -> the number the exported C step returns.",
+    "SCHEDULER_ENV": "`FLEXRESHAPE_SCHEDULER`: a dask.distributed scheduler address; `local_pool` then yields a Client of it.",
+    "WORKERS_ENV": "`FLEXRESHAPE_WORKERS`: the number of worker processes of `local_pool` (1: no pool).",
     "PAPER_ALPHAS": "The scheduling values of the paper's closed-loop experiments (-1, -0.5, 0, 0.5, 1).",
     "FIGURE_FORMATS": "The formats a figure can be written in: png, svg, pdf.",
     "DEFAULT_FIGURE_FORMATS": "The formats of a run that names none: png.",
