@@ -789,9 +789,10 @@ def analyze_design(G_exp, reference, weights, K, *, G_sys=None, alphas=None, ome
     progress : callable(str), optional
         Called with a line per analysed loop.
     executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
-        Where the independent pieces run (:func:`flexreshape.parallel.map_tasks`): the (subset,
-        alpha) stability analyses, the per-block margin sensitivities and the (channel, epsilon,
-        alpha) worst-case gains, e.g. ``with flexreshape.parallel.local_pool() as ex``. The
+        Where the independent pieces run, e.g. ``with flexreshape.parallel.local_pool() as ex``:
+        the (subset, alpha) stability analyses and the (channel, epsilon, alpha) worst-case gains
+        in one queue (:class:`~flexreshape.parallel.TaskStream`; a worst-case gain starts as soon
+        as its alpha's whole-Delta analysis is in), then the per-block margin sensitivities. The
         results are the same, bit for bit, for every executor.
 
     Returns

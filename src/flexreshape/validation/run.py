@@ -133,12 +133,15 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
     release_kwargs : dict, optional
         Passed to ``sine_release_experiment`` (f_hz, amplitude_v, quiet_s, excite_s, decay_s).
     executor : None, concurrent.futures.Executor or dask.distributed.Client, optional
-        Where the independent pieces run (:func:`~flexreshape.parallel.shared_map`): the
-        closed-loop experiments (one task per alpha and schedule experiment) and the predictions
-        with their uncertain bands (one task per alpha, and G_sys's). The band's samples are drawn
-        here, in the order of a serial run, and each experiment has its own disturbance seed, so
-        the results are the same, bit for bit, with any executor
-        (``tests/validation/test_validation_executor.py``). None: here, one after the other.
+        Where the independent pieces run, in one queue (:class:`~flexreshape.parallel.TaskStream`):
+        the closed-loop experiments (one task per alpha and schedule experiment), the predictions
+        with their uncertain bands (one task per alpha, and G_sys's, queued once the first
+        experiment gives the FRF grid), the epsilon floors of each alpha (queued once its
+        experiment and prediction are in) and the detail figure's outer band; the noise record,
+        spectra and sine release run here meanwhile. The band's samples are drawn here before any
+        task runs, and each experiment has its own disturbance seed, so the results are the same,
+        bit for bit, with any executor (``tests/validation/test_validation_executor.py``). None:
+        here, one after the other.
     on_experiment : callable(int), optional
         Called here with the number of twin experiments just finished (the closed-loop runs one by
         one, then the noise record, then the release runs), for progress reports.
