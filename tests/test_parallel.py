@@ -198,8 +198,7 @@ def _stream_run(executor):
 
 @pytest.mark.parametrize("where", ["serial", "pool", "dask"])
 def test_task_stream_runs_tasks_submitted_while_iterating_and_gives_the_serial_results(where, pool, request):
-    executor = {"serial": None, "pool": pool}.get(where) or (
-        request.getfixturevalue("dask_client") if where == "dask" else None)
+    executor = {"serial": None, "pool": pool}[where] if where != "dask" else request.getfixturevalue("dask_client")
     got = _stream_run(executor)
     expected = {**{("first", k): 6.0 * k for k in range(4)}, **{("then", k): 20.0 * k for k in (1, 2, 3)}}
     assert got == expected

@@ -84,11 +84,7 @@ def map_tasks(func, items, executor=None, on_result=None):
             if on_result is not None:
                 on_result(i, out[-1])
         return out
-    if not callable(getattr(executor, "submit", None)):
-        raise TypeError(
-            "executor must be None, a concurrent.futures Executor or a dask.distributed Client "
-            f"(an object with submit), got {type(executor).__name__}"
-        )
+    _check_executor(executor)
     if callable(getattr(executor, "gather", None)):
         futures = [executor.submit(func, item, pure=False) for item in items]
         if on_result is None:
@@ -101,6 +97,14 @@ def map_tasks(func, items, executor=None, on_result=None):
         if on_result is not None:
             on_result(i, out[-1])
     return out
+
+
+def _check_executor(executor) -> None:
+    if not callable(getattr(executor, "submit", None)):
+        raise TypeError(
+            "executor must be None, a concurrent.futures Executor or a dask.distributed Client "
+            f"(an object with submit), got {type(executor).__name__}"
+        )
 
 
 def chain_tasks(first, then, items, executor=None) -> list:
@@ -117,11 +121,7 @@ def chain_tasks(first, then, items, executor=None) -> list:
     items = list(items)
     if executor is None:
         return [then(item, first(item)) for item in items]
-    if not callable(getattr(executor, "submit", None)):
-        raise TypeError(
-            "executor must be None, a concurrent.futures Executor or a dask.distributed Client "
-            f"(an object with submit), got {type(executor).__name__}"
-        )
+    _check_executor(executor)
     if callable(getattr(executor, "gather", None)):
         firsts = [executor.submit(first, item, pure=False) for item in items]
         seconds = [executor.submit(then, item, f, pure=False)
@@ -164,11 +164,8 @@ class TaskStream:
     """
 
     def __init__(self, executor=None):
-        if executor is not None and not callable(getattr(executor, "submit", None)):
-            raise TypeError(
-                "executor must be None, a concurrent.futures Executor or a dask.distributed Client "
-                f"(an object with submit), got {type(executor).__name__}"
-            )
+        if executor is not None:
+            _check_executor(executor)
         self._ex = executor
         self._dask = executor is not None and callable(getattr(executor, "gather", None))
         workers = getattr(executor, "_max_workers", None)

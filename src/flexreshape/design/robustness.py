@@ -611,7 +611,7 @@ def _run_sweeps(splan, pplan, wc_idx, progress, executor):
     jobs = splan.jobs
     first = [i for i, (n, k) in enumerate(jobs) if n == "combined" and k in positions and pplan is not None]
     stream = TaskStream(executor)
-    for i in first + [i for i in range(len(jobs)) if i not in set(first)]:
+    for i in first + sorted(set(range(len(jobs))) - set(first)):
         stream.submit(("stab", i), _stability_task, splan.tasks[i])
     stab_res, got, told = {}, {}, 0
     for key, value in stream.finished():

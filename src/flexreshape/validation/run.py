@@ -182,9 +182,8 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
     # One queue: the predictions go in as soon as the first experiment gives the FRF grid, the
     # epsilon floors of an alpha as soon as its experiments and prediction are in; the sine release
     # and the spectra run here while the workers finish.
-    runs: dict = {}
-    all_exps, frfs, preds, floors = {}, {}, {}, {}
-    p_sys = radius = None
+    runs, all_exps, frfs, preds, floors, floors_asked = {}, {}, {}, {}, {}, set()
+    p_sys = radius = main_side = None
     f = in_band = run_pred = run_floor = None
     for key, value in stream.finished():
         kind, a = key[0], key[1]
@@ -221,12 +220,10 @@ def run_validation(testbed: EsaTestbed, controller, schedule: ExcitationSchedule
             floors[a] = value
         elif kind == "radius":
             radius = value
-        if kind in ("experiment", "prediction") and floors_wanted and a in frfs and a in preds \
-                and a not in floors and ("floors", a) not in runs:
-            runs[("floors", a)] = True
+        if floors_wanted and a in frfs and a in preds and a not in floors_asked:
+            floors_asked.add(a)
             stream.submit(("floors", a), run_floor, (a, frfs[a], _in_band(preds[a], in_band)))
-        if len(all_exps) == len(a_req) and ("radius",) not in runs:
-            runs[("radius",)] = True
+        if main_side is None and len(all_exps) == len(a_req):
             stable = [b for b in a_req if b in frfs]
             if not stable:
                 raise NotStableError(f"the closed loop diverged on the twin at every alpha "
